@@ -1,0 +1,123 @@
+"""Database location, engine and sessions.
+
+SQLite in WAL mode is the embedded default (`~/.drivelab/drivelab.db`); `DRIVELAB_DB_URL`
+takes any SQLAlchemy URL instead. Artifacts (checkpoints, uploads) live in a folder beside
+the database, so copying the data folder copies everything.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any
+
+from sqlalchemy import Engine, create_engine, event
+from sqlalchemy.engine import make_url
+from sqlalchemy.orm import Session, sessionmaker
+
+DEFAULT_HOME = Path("~/.drivelab")
+
+
+def default_url() -> str:
+    url = os.environ.get("DRIVELAB_DB_URL")
+    if url:
+        return url
+    home = Path(os.environ.get("DRIVELAB_HOME", str(DEFAULT_HOME))).expanduser()
+    return f"sqlite:///{home / 'drivelab.db'}"
+
+
+def data_dir(url: str) -> Path:
+    """The data folder: beside a SQLite file, else `DRIVELAB_HOME` (default ~/.drivelab)."""
+    parsed = make_url(url)
+    if parsed.get_backend_name() == "sqlite" and parsed.database not in (None, "", ":memory:"):
+        return Path(parsed.database).expanduser().resolve().parent
+    return Path(os.environ.get("DRIVELAB_HOME", str(DEFAULT_HOME))).expanduser()
+
+
+def artifact_dir(url: str) -> Path:
+    return data_dir(url) / "artifacts"
+
+
+def is_sqlite(engine: Engine) -> bool:
+    return engine.dialect.name == "sqlite"
+
+
+def make_engine(url: str | None = None, **kwargs: Any) -> Engine:
+    url = url or default_url()
+    parsed = make_url(url)
+    if parsed.get_backend_name() != "sqlite":
+        return create_engine(url, pool_pre_ping=True, **kwargs)
+
+    if parsed.database not in (None, "", ":memory:"):
+        Path(parsed.database).expanduser().parent.mkdir(parents=True, exist_ok=True)
+    engine = create_engine(
+        url,
+        # Workers and API threads share connections from the pool; SQLite itself serialises.
+        connect_args={"check_same_thread": False, "timeout": 30},
+        **kwargs,
+    )
+
+    @event.listens_for(engine, "connect")
+    def _on_connect(dbapi_conn: Any, _record: Any) -> None:
+        # Take transaction control from the sqlite3 module so that BEGIN IMMEDIATE works.
+        dbapi_conn.isolation_level = None
+        cur = dbapi_conn.cursor()
+        cur.execute("PRAGMA journal_mode=WAL")
+        # NORMAL in WAL mode survives a killed process (only power loss can drop the last
+        # commits), and is several times faster than FULL for the many small job writes.
+        cur.execute("PRAGMA synchronous=NORMAL")
+        cur.execute("PRAGMA foreign_keys=ON")
+        cur.execute("PRAGMA busy_timeout=30000")
+        cur.close()
+
+    @event.listens_for(engine, "begin")
+    def _on_begin(conn: Any) -> None:
+        # Writers take the write lock up front: a deferred transaction that reads and then
+        # writes can fail with SQLITE_BUSY when another process committed in between,
+        # whatever the busy timeout. Readers stay deferred and never block anyone.
+        mode = conn.get_execution_options().get("sqlite_begin", "DEFERRED")
+        conn.exec_driver_sql(f"BEGIN {mode}")
+
+    return engine
+
+
+def writer(engine: Engine) -> Engine:
+    """The same engine (same pool) whose transactions take the SQLite write lock at BEGIN."""
+    if is_sqlite(engine):
+        return engine.execution_options(sqlite_begin="IMMEDIATE")
+    return engine
+
+
+class Database:
+    """One engine with a read session factory and a write session factory."""
+
+    def __init__(self, url: str | None = None, engine: Engine | None = None) -> None:
+        self.url = url or default_url()
+        self.engine = engine or make_engine(self.url)
+        self.write_engine = writer(self.engine)
+        self._read = sessionmaker(self.engine, expire_on_commit=False)
+        self._write = sessionmaker(self.write_engine, expire_on_commit=False)
+
+    @property
+    def data_dir(self) -> Path:
+        return data_dir(self.url)
+
+    @property
+    def artifact_dir(self) -> Path:
+        return artifact_dir(self.url)
+
+    @contextmanager
+    def read(self) -> Iterator[Session]:
+        with self._read() as session:
+            yield session
+
+    @contextmanager
+    def write(self) -> Iterator[Session]:
+        """One transaction: committed on success, rolled back whole on any error."""
+        with self._write() as session, session.begin():
+            yield session
+
+    def dispose(self) -> None:
+        self.engine.dispose()

@@ -1,0 +1,1 @@
+"""Human driving data: the drive record, CSV import/export, the synthetic driver, experts."""

@@ -1,0 +1,80 @@
+"""The paper's reward as a `RewardFn` for the simulator (workers/sim/reward.py protocol)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from workers.rewards.config import RewardConfig
+from workers.rewards.reference import ReferencePaths
+from workers.rewards.terms import TERMS, TermInputs
+
+TERMINATION_TERM = "termination"
+
+
+class DrivingReward:
+    """Σ_k w_k · term_k at the agent's station, or the termination reward on terminal steps.
+
+    Deterministic mode uses path 0 of `reference` (the GP means) for every car. Stochastic
+    mode draws one of the K sample paths per car at each `reset` (a new episode), as the
+    paper's eq. 2: the path stays fixed for the whole episode.
+
+    The returned named terms are already weighted and sum exactly to the total, so logging
+    them shows where the reward comes from; "termination" is one of them.
+    """
+
+    def __init__(self, reference: ReferencePaths, config: RewardConfig | None = None) -> None:
+        self.config = config or RewardConfig()
+        self.reference = reference
+        if self.config.mode == "deterministic" and reference.n_paths != 1:
+            raise ValueError(
+                "the deterministic reward takes one reference path (the GP means); "
+                "pass HumanReference.paths('deterministic')"
+            )
+        self._path_ids = np.zeros(0, dtype=np.int64)
+
+    @property
+    def path_ids(self) -> np.ndarray:
+        """The reference path each car follows this episode."""
+        return self._path_ids
+
+    def _ensure_size(self, n: int) -> None:
+        if self._path_ids.size < n:
+            grown = np.zeros(n, dtype=np.int64)
+            grown[: self._path_ids.size] = self._path_ids
+            self._path_ids = grown
+
+    def reset(self, env_ids: np.ndarray, rng: np.random.Generator) -> None:
+        ids = np.atleast_1d(np.asarray(env_ids, dtype=np.int64))
+        if ids.size == 0:
+            return
+        self._ensure_size(int(ids.max()) + 1)
+        if self.config.mode == "stochastic":
+            self._path_ids[ids] = rng.integers(0, self.reference.n_paths, size=ids.size)
+        else:
+            self._path_ids[ids] = 0
+
+    def __call__(self, batch: Any) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+        n = np.shape(batch.station_m)[0]
+        self._ensure_size(n)
+        # The lap-periodic grid makes the cumulative station and the station in lap agree.
+        d_h, v_h = self.reference.at(self._path_ids[:n], batch.station_in_lap_m)
+        inputs = TermInputs(
+            speed_kmh=np.asarray(batch.speed_kmh, dtype=np.float64),
+            track_position_m=np.asarray(batch.track_position_m, dtype=np.float64),
+            steering=np.asarray(batch.steering, dtype=np.float64),
+            torque=np.asarray(batch.torque, dtype=np.float64),
+            prev_steering=np.asarray(batch.prev_steering, dtype=np.float64),
+            prev_torque=np.asarray(batch.prev_torque, dtype=np.float64),
+            ref_speed_kmh=v_h,
+            ref_track_position_m=d_h,
+        )
+        terminated = np.asarray(batch.terminated, dtype=bool)
+        keep = ~terminated if self.config.termination_replaces else np.ones(n, dtype=bool)
+        terms: dict[str, np.ndarray] = {}
+        for name, weight in self.config.weights.items():
+            terms[name] = np.where(keep, weight * TERMS[name](inputs), 0.0)
+        terms[TERMINATION_TERM] = np.where(terminated, self.config.termination_reward, 0.0)
+        total = np.sum(np.stack(list(terms.values())), axis=0)
+        return total, terms

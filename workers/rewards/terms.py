@@ -1,0 +1,55 @@
+"""Reward terms: one function each, returning an unweighted, signed value per car.
+
+The weight comes from `RewardConfig.weights`; penalties return negative values so that
+every weight is positive. Add a term by writing one function here, registering it in
+`TERMS`, and giving it a weight in the config.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass
+class TermInputs:
+    """What a term may look at for one step of n cars (all arrays of shape (n,))."""
+
+    speed_kmh: np.ndarray  # agent speed V_a
+    track_position_m: np.ndarray  # agent track position D_a
+    steering: np.ndarray  # scaled command applied this step, in [-1, 1]
+    torque: np.ndarray
+    prev_steering: np.ndarray
+    prev_torque: np.ndarray
+    ref_speed_kmh: np.ndarray  # V_h at the agent's station (GP mean or this episode's sample)
+    ref_track_position_m: np.ndarray  # D_h at the agent's station
+
+
+def speed_match(x: TermInputs) -> np.ndarray:
+    """V_h - |V_h - V_a| (km/h): largest (V_h) at the human speed, negative above 2 V_h."""
+    return x.ref_speed_kmh - np.abs(x.ref_speed_kmh - x.speed_kmh)
+
+
+def track_position_match(x: TermInputs) -> np.ndarray:
+    """-|D_h - D_a| (m); with c1 = 20 the worst case, two lane widths off, is -240."""
+    return -np.abs(x.ref_track_position_m - x.track_position_m)
+
+
+def steering_smoothness(x: TermInputs) -> np.ndarray:
+    """-|ψ_t - ψ_t-1| of the scaled steering command (no human data involved)."""
+    return -np.abs(x.steering - x.prev_steering)
+
+
+def torque_smoothness(x: TermInputs) -> np.ndarray:
+    """-|τ_t - τ_t-1| of the scaled torque command (no human data involved)."""
+    return -np.abs(x.torque - x.prev_torque)
+
+
+TERMS: dict[str, Callable[[TermInputs], np.ndarray]] = {
+    "speed_match": speed_match,
+    "track_position_match": track_position_match,
+    "steering_smoothness": steering_smoothness,
+    "torque_smoothness": torque_smoothness,
+}

@@ -1,0 +1,103 @@
+"""Training configuration: the paper's hyperparameters (Appendix) as typed defaults."""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field, fields
+from typing import Any, Literal
+
+from workers.rewards.config import RewardConfig
+
+PolicyKind = Literal["mdn", "gaussian"]
+
+
+@dataclass
+class TrainConfig:
+    """Everything a training run depends on; saved in every checkpoint.
+
+    Paper values: γ 0.98, λ 0.95, clip 0.2, value coefficient 0.5, entropy coefficient 0.005,
+    5 epochs, 3 Gaussians, dynamic batch size from B = 512, MB = 256 (Algorithm 1), reference
+    state initialisation with speed ~ U(30, 90) km/h. Settled deviations (DESIGN.md): Adam
+    step 3e-4 (the table's 1e-1 diverges), minibatch 256 (the table's 1024 is an option).
+    """
+
+    # run
+    total_steps: int = 1_000_000  # env steps (transitions), summed over the parallel cars
+    seed: int = 1
+    num_envs: int = 16  # parallel cars in one BatchedDrivingEnv (the paper used one actor)
+    torch_threads: int = 1  # measured: a second thread fights the simulator for the 2 cores
+    # environment
+    track: str = "paper"
+    layout: str = "paper17"
+    layout_seed: int | None = None
+    max_rounds: int = 2  # truncation: two completed rounds
+    reward: RewardConfig = field(default_factory=lambda: RewardConfig(mode="stochastic"))
+    reference_path: str | None = None  # HumanReference .npz; None: build one from the expert
+    reward_scale: float = 1.0  # multiplies the reward the learner sees (logs stay unscaled)
+    # policy
+    policy: PolicyKind = "mdn"  # "gaussian": a single Gaussian, for the ablation
+    n_components: int = 3
+    hidden_sizes: tuple[int, ...] = (600, 600)
+    max_variance: float = 1.0 / 16.0  # the paper's sigmoid(3x) / 16
+    min_variance: float = 1e-6  # numerical floor: keeps log-probs finite (float32)
+    # PPO (CleanRL names)
+    learning_rate: float = 3e-4
+    anneal_lr: bool = False
+    gamma: float = 0.98
+    gae_lambda: float = 0.95
+    update_epochs: int = 5
+    clip_coef: float = 0.2
+    clip_vloss: bool = False
+    norm_adv: bool = True
+    ent_coef: float = 0.005
+    vf_coef: float = 0.5
+    max_grad_norm: float = 0.5
+    target_kl: float | None = None
+    # batch size (Algorithm 1)
+    batch_size: int = 512  # B, transitions per update (initial value when dynamic)
+    minibatch_size: int = 256  # MB
+    dynamic_batch: bool = True  # False: the fixed-batch ablation
+    max_batch_size: int = 16_384  # cap on the dynamic B (memory; 2 rounds ≈ 4,000 steps)
+    update_on_completed_rounds: bool = True  # Algorithm 1: update when a car completes rounds
+    reset_after_update: bool = False  # Algorithm 1 with one actor resets; see DESIGN notes
+    # reference state initialisation
+    rsi: bool = True  # False: the no-RSI ablation (start line, fixed start speed)
+    rsi_speed_kmh: tuple[float, float] = (30.0, 90.0)
+    start_speed_kmh: float = 60.0  # start speed without RSI
+    # bookkeeping
+    checkpoint_every_updates: int = 25
+    log_every_updates: int = 1
+
+    def __post_init__(self) -> None:
+        if isinstance(self.reward, dict):
+            self.reward = RewardConfig.from_dict(self.reward)
+        self.hidden_sizes = tuple(int(h) for h in self.hidden_sizes)
+        self.rsi_speed_kmh = (float(self.rsi_speed_kmh[0]), float(self.rsi_speed_kmh[1]))
+        if self.policy not in ("mdn", "gaussian"):
+            raise ValueError(f"unknown policy {self.policy!r}; use 'mdn' or 'gaussian'")
+        if self.policy == "gaussian":
+            self.n_components = 1
+        if self.minibatch_size % self.num_envs != 0:
+            raise ValueError(
+                f"minibatch_size {self.minibatch_size} must be a multiple of num_envs "
+                f"{self.num_envs} (the batch grows in whole minibatches); e.g. num_envs 16"
+            )
+        if self.batch_size % self.minibatch_size != 0:
+            raise ValueError("batch_size must be a multiple of minibatch_size")
+        if self.total_steps <= 0:
+            raise ValueError("total_steps must be positive")
+        if not 0.0 < self.rsi_speed_kmh[0] <= self.rsi_speed_kmh[1]:
+            raise ValueError("rsi_speed_kmh must be (low, high) with 0 < low <= high")
+
+    def to_dict(self) -> dict[str, Any]:
+        d = asdict(self)
+        d["hidden_sizes"] = list(self.hidden_sizes)
+        d["rsi_speed_kmh"] = list(self.rsi_speed_kmh)
+        return d
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> TrainConfig:
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(data) - known)
+        if unknown:
+            raise ValueError(f"unknown training options {unknown}; known: {sorted(known)}")
+        return cls(**data)
