@@ -14,7 +14,7 @@ the kernel's length scale.
 
 The kernel is scikit-learn's `ConstantKernel * RationalQuadratic + WhiteKernel`; it is
 evaluated here in closed form (with gradients in log-parameters) so that many small blocks
-can be stacked into one batched LAPACK call. `tests/gp` checks it against scikit-learn.
+are cheap to evaluate in a loop. `tests/gp` checks it against scikit-learn.
 """
 
 from __future__ import annotations
@@ -22,6 +22,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.linalg.lapack import dpotrf, dpotri, dpotrs
 
 LOG_2PI = float(np.log(2.0 * np.pi))
 N_THETA = 4  # log constant, log length scale (m), log alpha, log noise variance
@@ -105,70 +106,67 @@ def within_node_lml(data: GroupedData, theta: np.ndarray) -> tuple[float, float]
 
 
 @dataclass(frozen=True)
-class PaddedBlocks:
-    """Several node sets stacked to one size; padding rows are decoupled unit rows.
+class LmlBlock:
+    """One node set of the block likelihood: its squared distances, targets and noise shape."""
 
-    A padding row has K = 0 off the diagonal, 1 on it, and target 0: it adds log 1 = 0 to the
-    log determinant and nothing to the quadratic form or the gradient, so a batch of blocks of
-    different sizes goes through one batched Cholesky exactly.
-    """
-
-    d2: np.ndarray  # (B, n, n) squared distances between unwrapped node stations
-    target: np.ndarray  # (B, n) ȳ at the nodes, 0 on padding
-    noise_shape: np.ndarray  # (B, n) h / m at the nodes, 0 on padding
-    mask: np.ndarray  # (B, n) 1 for real nodes
-    n_real: np.ndarray  # (B,)
-    sign: np.ndarray  # (B,) +1 or -1: each block's LML enters the sum with this sign
+    d2: np.ndarray  # (n, n) squared distances between unwrapped node stations
+    target: np.ndarray  # (n,) ȳ at the nodes
+    noise_shape: np.ndarray  # (n,) h / m at the nodes
+    sign: float  # +1 or -1: the block's LML enters the sum with this sign
 
 
-def pad_blocks(
+def make_blocks(
     blocks: list[tuple[np.ndarray, np.ndarray]], data: GroupedData, signs: list[float]
-) -> PaddedBlocks:
-    """Stack (node indices, unwrapped stations) pairs into a PaddedBlocks batch."""
-    n_max = max(1, max(idx.size for idx, _ in blocks))
-    b = len(blocks)
-    x = np.zeros((b, n_max))
-    target = np.zeros((b, n_max))
-    shape = np.zeros((b, n_max))
-    mask = np.zeros((b, n_max))
-    for i, (idx, xu) in enumerate(blocks):
-        k = idx.size
-        x[i, :k] = xu
-        target[i, :k] = data.mean[idx]
-        shape[i, :k] = data.h[idx] / data.count[idx]
-        mask[i, :k] = 1.0
-    d2 = (x[:, :, None] - x[:, None, :]) ** 2
-    return PaddedBlocks(
-        d2=d2,
-        target=target,
-        noise_shape=shape,
-        mask=mask,
-        n_real=mask.sum(axis=1),
-        sign=np.asarray(signs, dtype=np.float64),
-    )
+) -> list[LmlBlock]:
+    """(node indices, unwrapped stations) pairs → LmlBlocks (distances computed once)."""
+    out = []
+    for (idx, xu), sign in zip(blocks, signs, strict=True):
+        if idx.size == 0:
+            continue
+        out.append(
+            LmlBlock(
+                d2=(xu[:, None] - xu[None, :]) ** 2,
+                target=data.mean[idx],
+                noise_shape=data.h[idx] / data.count[idx],
+                sign=float(sign),
+            )
+        )
+    return out
 
 
-def blocks_lml(blocks: PaddedBlocks, theta: np.ndarray) -> tuple[float, np.ndarray]:
-    """Σ_b sign_b · log N(ȳ_b | 0, K_b + σ² diag(h/m)) and its gradient in theta (4,)."""
+def block_lml(block: LmlBlock, theta: np.ndarray) -> tuple[float, np.ndarray]:
+    """log N(ȳ | 0, K + σ² diag(h/m)) of one block and its gradient in theta (4,)."""
     noise = float(np.exp(theta[3]))
-    k, dk = rq_kernel(blocks.d2, theta, with_grad=True)
+    k, dk = rq_kernel(block.d2, theta, with_grad=True)
     assert dk is not None
-    pair_mask = blocks.mask[:, :, None] * blocks.mask[:, None, :]
-    a = k * pair_mask
-    diag = noise * blocks.noise_shape + (1.0 - blocks.mask)
-    n = a.shape[-1]
-    a[:, np.arange(n), np.arange(n)] += diag
-    chol = np.linalg.cholesky(a)
-    logdet = 2.0 * np.log(np.diagonal(chol, axis1=1, axis2=2)).sum(axis=1)
-    eye = np.broadcast_to(np.eye(n), a.shape)
-    chol_inv = np.linalg.solve(chol, eye)
-    a_inv = np.einsum("bki,bkj->bij", chol_inv, chol_inv)
-    alpha = np.einsum("bij,bj->bi", a_inv, blocks.target)
-    quad = np.einsum("bi,bi->b", alpha, blocks.target)
-    lml = -0.5 * quad - 0.5 * logdet - 0.5 * blocks.n_real * LOG_2PI
-    # dLML/dθ = ½ tr((ααᵀ - A⁻¹) dA/dθ); padding rows of dK are masked out.
-    w = (alpha[:, :, None] * alpha[:, None, :] - a_inv) * pair_mask
-    grad = np.empty((a.shape[0], N_THETA))
-    grad[:, :3] = 0.5 * np.einsum("bij,bijk->bk", w, dk)
-    grad[:, 3] = 0.5 * noise * np.einsum("bii,bi->b", w, blocks.noise_shape)
-    return float(blocks.sign @ lml), blocks.sign @ grad
+    n = k.shape[0]
+    a = k.copy()
+    a[np.diag_indices(n)] += noise * block.noise_shape
+    chol, info = dpotrf(a, lower=1, clean=1, overwrite_a=1)
+    if info != 0:
+        raise np.linalg.LinAlgError("kernel matrix is not positive definite")
+    logdet = 2.0 * float(np.log(np.diag(chol)).sum())
+    alpha, _ = dpotrs(chol, block.target, lower=1)
+    a_inv, info = dpotri(chol, lower=1)
+    if info != 0:
+        raise np.linalg.LinAlgError("kernel matrix inverse failed")
+    # dpotri fills one triangle only.
+    a_inv = np.tril(a_inv) + np.tril(a_inv, -1).T
+    lml = -0.5 * float(alpha @ block.target) - 0.5 * logdet - 0.5 * n * LOG_2PI
+    # dLML/dθ = ½ tr((ααᵀ - A⁻¹) dA/dθ)
+    w = np.outer(alpha, alpha) - a_inv
+    grad = np.empty(N_THETA)
+    grad[:3] = 0.5 * np.tensordot(w, dk, axes=([0, 1], [0, 1]))
+    grad[3] = 0.5 * noise * float(np.diag(w) @ block.noise_shape)
+    return lml, grad
+
+
+def blocks_lml(blocks: list[LmlBlock], theta: np.ndarray) -> tuple[float, np.ndarray]:
+    """Σ_b sign_b · LML_b and its gradient (many small LAPACK calls, one thread each)."""
+    total = 0.0
+    grad = np.zeros(N_THETA)
+    for block in blocks:
+        value, g = block_lml(block, theta)
+        total += block.sign * value
+        grad += block.sign * g
+    return total, grad

@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.linalg import cho_solve, cholesky, solve_triangular
 
-from workers.gp.grouped import GroupedData, PaddedBlocks, pad_blocks, rq_kernel
+from workers.gp.grouped import GroupedData, LmlBlock, make_blocks, rq_kernel
 from workers.gp.progress import Progress
 
 
@@ -85,7 +85,7 @@ def in_span(
     return idx[order], xu[order]
 
 
-def lml_blocks(layout: WindowLayout, data: GroupedData) -> PaddedBlocks:
+def lml_blocks(layout: WindowLayout, data: GroupedData) -> list[LmlBlock]:
     """The +LML(left ∪ core) and -LML(left) blocks of the block-conditional likelihood."""
     blocks: list[tuple[np.ndarray, np.ndarray]] = []
     signs: list[float] = []
@@ -103,7 +103,7 @@ def lml_blocks(layout: WindowLayout, data: GroupedData) -> PaddedBlocks:
             if left[0].size:
                 blocks.append(left)
                 signs.append(-1.0)
-    return pad_blocks(blocks, data, signs)
+    return make_blocks(blocks, data, signs)
 
 
 def blend_weights(layout: WindowLayout, k: int, x_m: np.ndarray) -> np.ndarray:

@@ -104,11 +104,11 @@ def ppo_update(
             loss.backward()
             stats["grad_norm"].append(_clip_grads(policy, hp.max_grad_norm))
             optimizer.step()
-            stats["policy"].append(float(pg_loss))
-            stats["value"].append(float(v_loss))
-            stats["entropy"].append(float(ent_loss))
-            stats["old_approx_kl"].append(float(old_approx_kl))
-            stats["approx_kl"].append(float(approx_kl))
+            stats["policy"].append(pg_loss.item())
+            stats["value"].append(v_loss.item())
+            stats["entropy"].append(ent_loss.item())
+            stats["old_approx_kl"].append(old_approx_kl.item())
+            stats["approx_kl"].append(approx_kl.item())
         if hp.target_kl is not None and stats["approx_kl"][-1] > hp.target_kl:
             stopped_early = True
             break

@@ -100,6 +100,7 @@ class Trainer:
         self.metrics = MetricsWriter(self.out_dir / METRICS_FILE)
         self.obs: np.ndarray | None = None
         self.last_metrics: dict[str, Any] = {}
+        self.saved_update = -1  # update count of the newest checkpoint written
 
     # --- environment resets -------------------------------------------------------------
     def _reset_options(self, mask: np.ndarray) -> dict[str, Any]:
@@ -141,7 +142,9 @@ class Trainer:
         }
 
     def save(self, path: str | Path | None = None) -> Path:
-        return save_checkpoint(path or self.out_dir / LAST_CHECKPOINT, self.state())
+        target = save_checkpoint(path or self.out_dir / LAST_CHECKPOINT, self.state())
+        self.saved_update = self.update
+        return target
 
     def load(self, path: str | Path) -> None:
         state = load_checkpoint(path)
@@ -252,7 +255,8 @@ class Trainer:
         torch.set_num_threads(cfg.torch_threads)
         while self.global_step < target:
             if should_stop is not None and should_stop():
-                self.save()
+                if self.saved_update != self.update:
+                    self.save()
                 return False
             row = self.iteration()
             if self.update % cfg.log_every_updates == 0:
@@ -327,7 +331,12 @@ def train(
         trainer.load(resume)
     (out / "config.json").write_text(json.dumps(config.to_dict(), indent=2))
     finished = trainer.run(progress=progress, should_stop=should_stop, on_metrics=on_metrics)
-    ckpt = trainer.save()
+    ckpt = trainer.out_dir / LAST_CHECKPOINT
+    if trainer.saved_update != trainer.update:
+        # Not at a checkpoint boundary: save now (a resume then starts fresh episodes).
+        # At a boundary the checkpoint was written before the reset, and rewriting it after
+        # the reset would shift the RNG state that an exact resume depends on.
+        ckpt = trainer.save()
     last = trainer.last_metrics
     summary = {
         "finished": finished,

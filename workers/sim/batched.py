@@ -10,6 +10,7 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
+from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
@@ -87,7 +88,7 @@ class BatchedDrivingEnv(VectorEnv):
             if len(seeds) != self.num_envs:
                 raise ValueError(f"seed list must have {self.num_envs} entries")
             for i in ids:
-                self._rngs[i] = np.random.default_rng(seeds[i])
+                self._rngs[i], _ = seeding.np_random(int(seeds[i]))
         self._reset_ids(ids, options)
         return self.core.state(), self._infos(None)
 
@@ -98,7 +99,10 @@ class BatchedDrivingEnv(VectorEnv):
         starts = [start_from_options(_pick(options, i, self.num_envs), 1, self._rngs[i],
                                      self.track, self.core.clearance) for i in ids]  # fmt: skip
         start = type(starts[0])(
-            *(np.concatenate([getattr(s, f) for s in starts]) for f in starts[0].__dataclass_fields__)
+            *(
+                np.concatenate([getattr(s, f) for s in starts])
+                for f in starts[0].__dataclass_fields__
+            )
         )
         self.core.validate_start(start, ids)
         for k, i in enumerate(ids):

@@ -33,7 +33,13 @@ END_REASONS = ("collision", "off_road", "wrong_way", "too_slow", "rounds_complet
 NEAR_OBSTACLE_M = (
     np.hypot(CAR_LENGTH_M, CAR_WIDTH_M) / 2 + np.hypot(BARRICADE_LENGTH_M, BARRICADE_WIDTH_M) / 2
 ) + 0.1
-PARALLEL_MIN_CARS = 8  # below this, threading costs more than it saves
+PARALLEL_MIN_CARS = 8
+# pymunk collision categories: the car collides with barricades only, never road edges.
+CAT_OBSTACLE, CAT_EDGE, CAT_CAR = (
+    0b001,
+    0b010,
+    0b100,
+)  # below this, threading costs more than it saves
 
 
 @dataclass
@@ -103,20 +109,26 @@ class SimCore:
     def _build_space(self) -> None:
         self.space = pymunk.Space()
         for poly in self.layout.polygons:
-            self.space.add(pymunk.Poly(self.space.static_body, [tuple(p) for p in poly]))
+            shape = pymunk.Poly(self.space.static_body, [tuple(p) for p in poly])
+            shape.filter = pymunk.ShapeFilter(categories=CAT_OBSTACLE)
+            self.space.add(shape)
         if self.sensor == "pymunk":
             # The reference sensor needs the road edges as shapes: fine polylines (1 m).
             for d in (-HALF_ROAD_M, HALF_ROAD_M):
                 pts = self.track.sample(1.0, d)[:, :2]
                 for a, b in zip(pts, np.roll(pts, -1, axis=0), strict=True):
-                    self.space.add(pymunk.Segment(self.space.static_body, tuple(a), tuple(b), 0))
+                    edge = pymunk.Segment(self.space.static_body, tuple(a), tuple(b), 0)
+                    edge.filter = pymunk.ShapeFilter(categories=CAT_EDGE)
+                    self.space.add(edge)
         self._bodies = []
         self._shapes = []
         for _ in range(self.n):
             body = pymunk.Body(body_type=pymunk.Body.KINEMATIC)
             self._bodies.append(body)
-            self._shapes.append(pymunk.Poly.create_box(body, (CAR_LENGTH_M, CAR_WIDTH_M)))
-        self._filter = pymunk.ShapeFilter()
+            shape = pymunk.Poly.create_box(body, (CAR_LENGTH_M, CAR_WIDTH_M))
+            shape.filter = pymunk.ShapeFilter(categories=CAT_CAR, mask=CAT_OBSTACLE)
+            self._shapes.append(shape)
+        self._filter = pymunk.ShapeFilter(mask=CAT_OBSTACLE | CAT_EDGE)
 
     def _collides(self, i: int, x: float, y: float, h: float) -> bool:
         body = self._bodies[i]
@@ -342,7 +354,7 @@ class SimCore:
             "V": self.v * 3.6,
             "x": self.x.copy(),
             "y": self.y.copy(),
-            "heading": self.h.copy(),
+            "heading": (self.h + np.pi) % (2 * np.pi) - np.pi,
             "rel_heading": self.rel_heading.copy(),
             "steering": self.steer.copy(),
             "torque": self.torque.copy(),
@@ -363,4 +375,3 @@ def default_start(n: int) -> StartState:
         speed_kmh=np.full(n, DEFAULT_START_SPEED_KMH),
         heading_rad=np.zeros(n),
     )
-

@@ -44,7 +44,6 @@ _PAPER17: tuple[tuple[float, str], ...] = (
     (4080.0, RIGHT),
     (4350.0, LEFT),
 )
-_PAPER17_TRACK_LENGTH_M = 4667.7
 
 
 @dataclass(frozen=True)
@@ -106,8 +105,10 @@ def _usable(track: Track) -> tuple[float, float]:
 
 
 def _paper17(track: Track, rng: np.random.Generator) -> list[Obstacle]:
+    from workers.sim.tracks import get_track
+
     # On another track the same pattern is stretched to its length.
-    scale = track.length_m / _PAPER17_TRACK_LENGTH_M
+    scale = 1.0 if track.name == "paper" else track.length_m / get_track("paper").length_m
     return [Obstacle(s * scale, lane) for s, lane in _PAPER17]
 
 
@@ -133,9 +134,9 @@ def _clusters(track: Track, rng: np.random.Generator) -> list[Obstacle]:
     while s < last:
         lane = RIGHT if rng.random() < 0.5 else LEFT
         size = int(rng.integers(2, 5))  # 2, 3 or 4 barricades, discrete uniform
-        for k in range(size):
-            if s + k * CLUSTER_SPACING_M < last:
-                out.append(Obstacle(s + k * CLUSTER_SPACING_M, lane))
+        if s + (size - 1) * CLUSTER_SPACING_M >= last:
+            break  # only whole clusters
+        out.extend(Obstacle(s + k * CLUSTER_SPACING_M, lane) for k in range(size))
         s += (size - 1) * CLUSTER_SPACING_M + max(float(rng.normal(100.0, 10.0)), 20.0)
     return out
 

@@ -1,0 +1,33 @@
+"""Request dependencies: the database, a read session, a write transaction."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from typing import Annotated
+
+from fastapi import Depends, Request
+from sqlalchemy.orm import Session
+
+from db.engine import Database
+
+
+def get_database(request: Request) -> Database:
+    return request.app.state.db
+
+
+def get_session(request: Request) -> Iterator[Session]:
+    with request.app.state.db.read() as session:
+        yield session
+
+
+def get_transaction(request: Request) -> Iterator[Session]:
+    """One transaction per request: committed when the route returns, else rolled back."""
+    with request.app.state.db.write() as session:
+        yield session
+
+
+DatabaseDep = Annotated[Database, Depends(get_database)]
+SessionDep = Annotated[Session, Depends(get_session)]
+# scope="function": the commit happens before the response is sent, so a client that
+# got a 2xx knows its write is in the database.
+TxDep = Annotated[Session, Depends(get_transaction, scope="function")]

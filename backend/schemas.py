@@ -1,0 +1,255 @@
+"""API schemas: what clients send and get. Tables are in `db/models.py`."""
+
+from __future__ import annotations
+
+from datetime import datetime
+from typing import Any, Generic, Literal, TypeVar
+
+from pydantic import BaseModel, ConfigDict, Field
+
+from workers.jobs.params import RunConfig
+
+T = TypeVar("T")
+
+# Ids and counters are bounded so that no query parameter overflows a 64-bit column.
+MAX_ID = 2**62
+Id = Field(ge=1, le=MAX_ID)
+
+
+class Out(BaseModel):
+    model_config = ConfigDict(from_attributes=True)
+
+
+class In(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+
+class Page(BaseModel, Generic[T]):
+    items: list[T]
+    total: int
+    limit: int
+    offset: int
+
+
+class Health(BaseModel):
+    status: Literal["ok"]
+    schema_revision: str | None
+    version: str
+
+
+# -- tracks -------------------------------------------------------------------------------
+
+
+class TrackOut(BaseModel):
+    name: str
+    length_m: float
+
+
+class LayoutOut(BaseModel):
+    name: str
+
+
+# -- drivers and drives -------------------------------------------------------------------
+
+
+class DriverOut(Out):
+    id: int
+    name: str
+    kind: str
+    expert: bool
+    profile: dict[str, Any]
+    created_at: datetime
+
+
+class DriveOut(BaseModel):
+    id: int
+    driver_id: int
+    driver: str
+    track: str
+    layout: str
+    layout_seed: int
+    source: str
+    round: int
+    practice: bool
+    n_samples: int
+    duration_s: float
+    distance_m: float
+    run_id: int | None
+    evaluation_id: int | None
+    created_at: datetime
+
+
+class DriveSamples(BaseModel):
+    id: int
+    columns: dict[str, list[float]]
+
+
+# -- GP fits ------------------------------------------------------------------------------
+
+
+class GPFitOut(Out):
+    id: int
+    name: str
+    layout_id: int
+    driver_id: int | None
+    source: str
+    drive_ids: list[Any]
+    track_length_m: float
+    summary: dict[str, Any]
+    job_id: int | None
+    created_at: datetime
+
+
+class Band(BaseModel):
+    mean: list[float]
+    lower: list[float]
+    upper: list[float]
+
+
+class GPBands(BaseModel):
+    id: int
+    s_m: list[float]
+    z: float = Field(description="half-width of the band in standard deviations (99 %: 2.576)")
+    D: Band
+    V: Band
+
+
+class GPSamples(BaseModel):
+    id: int
+    s_m: list[float]
+    D: list[list[float]]
+    V: list[list[float]]
+
+
+# -- experiments and runs -----------------------------------------------------------------
+
+
+class ExperimentIn(In):
+    name: str = Field(min_length=1, max_length=128)
+    description: str = Field("", max_length=10_000)
+
+
+class ExperimentOut(Out):
+    id: int
+    name: str
+    description: str
+    created_at: datetime
+
+
+class RunIn(In):
+    name: str = Field(min_length=1, max_length=128)
+    seed: int = Field(1, ge=0, le=2**31 - 1)
+    gp_fit_id: int | None = Field(None, ge=1, le=MAX_ID, description="default: the latest")
+    config: RunConfig = Field(default_factory=RunConfig)
+
+
+class RunOut(Out):
+    id: int
+    experiment_id: int
+    name: str
+    config: dict[str, Any]
+    seed: int
+    status: str
+    gp_fit_id: int | None
+    job_id: int | None
+    last_step: int
+    created_at: datetime
+    updated_at: datetime
+
+
+class MetricSeries(BaseModel):
+    step: list[int]
+    value: list[float]
+
+
+class RunMetrics(BaseModel):
+    run_id: int
+    since_step: int
+    last_step: int | None = Field(description="the newest step returned (ask since it next)")
+    series: dict[str, MetricSeries]
+
+
+class CheckpointOut(Out):
+    id: int
+    run_id: int
+    step: int
+    size_bytes: int
+    sha256: str
+    created_at: datetime
+
+
+class EvaluationIn(In):
+    checkpoint_step: int | None = Field(None, ge=0, le=MAX_ID)
+    rounds: int = Field(7, ge=1, le=50)
+    mode: Literal["deterministic", "stochastic"] = "deterministic"
+    track: str | None = Field(None, max_length=64)
+    layout: str | None = Field(None, max_length=64)
+    layout_seed: int | None = Field(None, ge=0, le=2**31 - 1)
+    seed: int = Field(0, ge=0, le=2**31 - 1)
+
+
+class EvaluationOut(Out):
+    id: int
+    run_id: int
+    checkpoint_id: int | None
+    layout_id: int | None
+    mode: str
+    rounds: int
+    collisions: int
+    completed: int
+    human_gp_fit_id: int | None
+    agent_gp_fit_id: int | None
+    similarity: dict[str, Any]
+    job_id: int | None
+    created_at: datetime
+
+
+# -- jobs ---------------------------------------------------------------------------------
+
+
+class JobIn(In):
+    kind: Literal["demos", "import", "gp-fit", "evaluate"] = Field(
+        description="trainings are queued by creating a run"
+    )
+    params: dict[str, Any] = Field(default_factory=dict)
+    priority: int = Field(0, ge=-1000, le=1000)
+    max_attempts: int = Field(3, ge=1, le=20)
+    after_job_id: int | None = Field(None, ge=1, le=MAX_ID)
+
+
+class JobOut(Out):
+    id: int
+    kind: str
+    params: dict[str, Any]
+    status: str
+    priority: int
+    progress: float
+    message: str
+    attempts: int
+    max_attempts: int
+    worker_id: str | None
+    heartbeat_at: datetime | None
+    cancel_requested: bool
+    error: str
+    result: dict[str, Any]
+    after_job_id: int | None
+    run_id: int | None
+    created_at: datetime
+    started_at: datetime | None
+    finished_at: datetime | None
+
+
+class JobLogs(BaseModel):
+    id: int
+    status: str
+    log_tail: str
+    error: str
+
+
+class RunCreated(BaseModel):
+    run: RunOut
+    job: JobOut
+
+
+class ImportResult(BaseModel):
+    drives: list[DriveOut]

@@ -1,0 +1,34 @@
+import json
+
+import numpy as np
+import pytest
+
+from workers.cli.main import main
+
+
+def test_export_writes_geometry_in_metres(tmp_path):
+    out = tmp_path / "paper.json"
+    assert (
+        main(["sim", "export", "--track", "paper", "--layout", "paper17", "--json", str(out)]) == 0
+    )
+    geo = json.loads(out.read_text())
+    assert geo["units"] == "m" and len(geo["obstacles"]) == 17
+    center, right, left = (np.array(geo[k]) for k in ("centerline", "right_edge", "left_edge"))
+    width = np.hypot(*(right - left).T)
+    assert np.allclose(width, 12.0, atol=1e-3)
+    assert np.array(geo["obstacles"][0]["polygon"]).shape == (4, 2)
+    assert len(center) * geo["step_m"] == pytest.approx(geo["length_m"], abs=geo["step_m"])
+
+
+def test_render_writes_a_png(tmp_path):
+    out = tmp_path / "gen.png"
+    args = ["sim", "render", "--track", "gen314", "--layout", "clusters", "--layout-seed", "2"]
+    assert main([*args, "--png", str(out)]) == 0
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_bad_names_are_one_line_errors(tmp_path, capsys):
+    code = main(["sim", "export", "--track", "imola", "--json", str(tmp_path / "x.json")])
+    err = capsys.readouterr().err
+    assert code == 2 and "choose one of: paper, gen314" in err and "Traceback" not in err
+    assert not (tmp_path / "x.json").exists()
