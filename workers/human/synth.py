@@ -1,0 +1,147 @@
+"""Synthetic participants driving sessions in the simulator, recorded as drives.
+
+Each participant drives practice rounds and then recorded rounds in one continuous
+session from the start line, like the paper's experiment (2 practice + 8 recorded rounds
+at 10 Hz). Everything recorded comes from the simulator stepping the driver's commands.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from functools import cache
+
+import numpy as np
+
+from workers.human.drive import COLUMNS, SAMPLE_RATE_HZ, Drive
+from workers.human.driver import SyntheticDriver
+from workers.human.plan import plan_session
+from workers.human.profiles import DEFAULT_PROFILES, Profile
+from workers.sim import DrivingEnv, get_layout, get_track
+
+Progress = Callable[[float, str], None]
+START_SPEED_FRACTION = 0.8  # the session starts rolling at this share of cruise speed
+
+
+def record_session(
+    profile: Profile,
+    track: str = "paper",
+    layout: str = "paper17",
+    layout_seed: int | None = None,
+    practice_rounds: int = 2,
+    rounds: int = 8,
+    seed: int = 0,
+    progress: Callable[[float], None] | None = None,
+) -> list[Drive]:
+    """One participant's session, split into rounds at the start line."""
+    if rounds < 1 or practice_rounds < 0:
+        raise ValueError("rounds must be >= 1 and practice_rounds >= 0")
+    total = practice_rounds + rounds
+    t = get_track(track)
+    lay = get_layout(layout, t, layout_seed)
+    rng = np.random.default_rng(seed)
+    plan = plan_session(t, lay, profile, total, rng)
+    driver = SyntheticDriver(profile, t, plan, rng)
+    env = DrivingEnv(t, lay, max_rounds=total)
+    start_d, _ = plan.at(0.0)
+    _, info = env.reset(
+        seed=seed,
+        options={
+            "station_m": 0.0,
+            "track_position_m": start_d,
+            "speed_kmh": START_SPEED_FRACTION * float(plan.round_cruise_kmh[0]),
+        },
+    )
+    rows = [_row(info, 0)]
+    step, end_reason = 0, ""
+    while True:
+        _, _, term, trunc, info = env.step(driver.act(info))
+        step += 1
+        rows.append(_row(info, step))
+        if progress is not None and step % 200 == 0:
+            progress(min(info["s"] / (total * t.length_m), 1.0))
+        if term or trunc:
+            end_reason = info["end_reason"]
+            break
+    data = np.array(rows)
+    drives = []
+    for r in range(total):
+        sel = data[:, COLUMNS.index("lap")] == r
+        if not sel.any():
+            break
+        chunk = data[sel]
+        samples = {c: chunk[:, i].copy() for i, c in enumerate(COLUMNS)}
+        samples["t_s"] -= samples["t_s"][0]
+        completed = r < total - 1 or end_reason == "rounds_completed"
+        meta = {"seed": str(seed), "profile": profile.name}
+        if not completed or (end_reason != "rounds_completed" and sel[-1]):
+            meta["end_reason"] = end_reason
+        drives.append(
+            Drive(
+                track=track,
+                layout=layout,
+                layout_seed=lay.seed,
+                driver=profile.name,
+                source="synthetic",
+                round=r + 1,
+                practice=r < practice_rounds,
+                samples=samples,
+                meta=meta,
+            )
+        )
+    return drives
+
+
+def _row(info: dict, step: int) -> list[float]:
+    return [
+        step / SAMPLE_RATE_HZ,
+        info["s"],
+        info["lap"],
+        info["x"],
+        info["y"],
+        info["heading"],
+        info["D"],
+        info["V"],
+        info["steering"],
+        info["torque"],
+    ]
+
+
+def synthesize(
+    participants: Sequence[Profile] = DEFAULT_PROFILES,
+    track: str = "paper",
+    layout: str = "paper17",
+    layout_seed: int | None = None,
+    practice_rounds: int = 2,
+    rounds: int = 8,
+    seed: int = 0,
+    progress: Progress | None = None,
+) -> list[Drive]:
+    """Sessions of every participant; participant i uses seed + i."""
+    out: list[Drive] = []
+    n = len(participants)
+    for i, profile in enumerate(participants):
+
+        def part(frac: float, i: int = i, name: str = profile.name) -> None:
+            if progress is not None:
+                progress((i + frac) / n, f"{name} driving")
+
+        out += record_session(
+            profile, track, layout, layout_seed, practice_rounds, rounds, seed + i, part
+        )
+        if progress is not None:
+            progress((i + 1) / n, f"{profile.name} done")
+    return out
+
+
+@cache
+def _default_expert(seed: int) -> tuple[Drive, ...]:
+    from workers.human.expert import select_expert
+
+    drives = synthesize(seed=seed)
+    choice = select_expert(drives)
+    return tuple(d for d in drives if d.driver == choice.driver and not d.practice)
+
+
+def default_expert_drives(seed: int = 0) -> list[Drive]:
+    """The default synthetic expert's 8 recorded rounds on `paper` with `paper17`."""
+    return list(_default_expert(seed))
