@@ -77,7 +77,7 @@ def test_bad_files_are_refused_with_line_and_problem(text, mutate, match):
 def test_sampling_rate_far_from_10_hz_is_refused(drives):
     d = drives[0]
     slow = d.__class__(**{**d.__dict__, "samples": {**d.samples, "t_s": d["t_s"] * 2.0}})
-    with pytest.raises(ValueError, match="far from 0.1 s"):
+    with pytest.raises(ValueError, match=r"far from 0\.1 s"):
         parse_drives(write_drives([slow]))
 
 
@@ -98,7 +98,8 @@ def test_a_refused_import_stores_nothing(text, tmp_path, capsys):
 def test_cli_synth_export_plot(tmp_path):
     out = tmp_path / "demos"
     args = ["demos", "synth", "--out", str(out), "--participants", "2", "--rounds", "1",
-            "--practice", "1", "--track", "gen314", "--layout", "gaussian", "--layout-seed", "2"]  # fmt: skip
+            "--practice", "1", "--track", "gen314", "--layout", "gaussian",
+            "--layout-seed", "2"]  # fmt: skip
     assert main(args) == 0
     assert (out / "expert.json").exists() and len(read_drives(out)) == 4
     csv = tmp_path / "expert.csv"

@@ -49,8 +49,8 @@ def write_drives(drives: Iterable[Drive], path: str | Path | None = None) -> str
     w = csv.writer(buf, lineterminator="\n")
     w.writerow(HEADER)
     for d in drives:
-        meta = [d.driver, d.source, d.track, d.layout,
-                "" if d.layout_seed is None else d.layout_seed, d.round, int(d.practice)]  # fmt: skip
+        seed = "" if d.layout_seed is None else d.layout_seed
+        meta = [d.driver, d.source, d.track, d.layout, seed, d.round, int(d.practice)]
         cols = [d.samples[c] for c in COLUMNS]
         for i in range(len(d)):
             w.writerow(meta + [_fmt(c, col[i]) for c, col in zip(COLUMNS, cols, strict=True)])
@@ -138,7 +138,8 @@ def _meta_key(row, idx, name, lineno, tracks, layouts) -> tuple:
         )
     if track not in tracks:
         raise CSVFormatError(
-            f"{name} line {lineno}: track {track!r} does not exist; choose one of {', '.join(tracks)}"
+            f"{name} line {lineno}: track {track!r} does not exist; "
+            f"choose one of {', '.join(tracks)}"
         )
     if layout not in layouts:
         raise CSVFormatError(

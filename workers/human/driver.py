@@ -38,7 +38,7 @@ class SyntheticDriver:
         self.track = track
         self.plan = plan
         self.rng = rng
-        self.delay_steps = max(int(round(profile.reaction_s / DT_S)), 0)
+        self.delay_steps = max(round(profile.reaction_s / DT_S), 0)
         self.percepts: deque[tuple[float, float, float, float]] = deque(maxlen=self.delay_steps + 1)
         self.commands: deque[float] = deque(maxlen=self.delay_steps)
         self.steer = 0.0
