@@ -32,3 +32,16 @@ def test_bad_names_are_one_line_errors(tmp_path, capsys):
     err = capsys.readouterr().err
     assert code == 2 and "choose one of: paper, gen314" in err and "Traceback" not in err
     assert not (tmp_path / "x.json").exists()
+
+
+def test_render_with_a_drive_on_it(tmp_path):
+    from workers.human.csvio import write_drives
+    from workers.human.profiles import STEADY
+    from workers.human.synth import record_session
+
+    csv = tmp_path / "drive.csv"
+    write_drives(record_session(STEADY, "gen314", "none", practice_rounds=0, rounds=1), csv)
+    out = tmp_path / "with_drive.png"
+    args = ["sim", "render", "--track", "gen314", "--layout", "none", "--drive", str(csv)]
+    assert main([*args, "--png", str(out)]) == 0
+    assert out.stat().st_size > 10_000
