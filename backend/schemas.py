@@ -3,8 +3,9 @@
 from __future__ import annotations
 
 from datetime import datetime
-from typing import Any, Generic, Literal, TypeVar
+from typing import Annotated, Any, Generic, Literal, TypeVar
 
+from fastapi import Path
 from pydantic import BaseModel, ConfigDict, Field
 
 from workers.jobs.params import RunConfig
@@ -13,7 +14,7 @@ T = TypeVar("T")
 
 # Ids and counters are bounded so that no query parameter overflows a 64-bit column.
 MAX_ID = 2**62
-Id = Field(ge=1, le=MAX_ID)
+PathId = Annotated[int, Path(ge=1, le=MAX_ID)]
 
 
 class Out(BaseModel):

@@ -36,7 +36,10 @@ def test_upgrade_from_first_schema_keeps_data(db_url: str) -> None:
             {"t": now},
         )
         c.execute(
-            text("INSERT INTO experiments (id, name, description, created_at) VALUES (1, 'e', '', :t)"),
+            text(
+                "INSERT INTO experiments (id, name, description, created_at)"
+                " VALUES (1, 'e', '', :t)"
+            ),
             {"t": now},
         )
         c.execute(
@@ -48,8 +51,10 @@ def test_upgrade_from_first_schema_keeps_data(db_url: str) -> None:
             {"t": now},
         )
         c.execute(
-            text("INSERT INTO metrics (run_id, step, name, value) VALUES (1, 10, 'loss', 0.5),"
-                 " (1, 20, 'loss', 0.25)")
+            text(
+                "INSERT INTO metrics (run_id, step, name, value) VALUES (1, 10, 'loss', 0.5),"
+                " (1, 20, 'loss', 0.25)"
+            )
         )
     upgrade(engine)
     assert current_revision(engine) == head_revision()

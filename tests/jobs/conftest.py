@@ -1,1 +1,5 @@
-from tests.db.fixtures import db, db_url  # noqa: F401
+from tests.db import fixtures
+
+# Shared fixtures of the service tests.
+db = fixtures.db
+db_url = fixtures.db_url

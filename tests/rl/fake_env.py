@@ -109,6 +109,12 @@ class FakeBatchedEnv:
         reason[off_road] = "off_road"
         infos = {
             "s": self.s.copy(),
+            "station_in_lap": np.mod(self.s, LAP_M),
+            "steering": a[:, 0].copy(),
+            "torque": a[:, 1].copy(),
+            "x": self.s.copy(),
+            "y": self.D.copy(),
+            "heading": np.zeros(self.num_envs),
             "D": self.D.copy(),
             "V": self.V.copy(),
             "rounds_completed": rounds,

@@ -42,7 +42,7 @@ def test_train_writes_metrics_checkpoint_and_summary(tmp_path: Path) -> None:
     assert summary["global_step"] >= 300 and progress[-1] == (summary["global_step"], 300)
     assert Path(summary["checkpoint"]).is_file()
     json.loads((tmp_path / "summary.json").read_text())
-    policy, config, state = load_policy(summary["checkpoint"])
+    _policy, config, state = load_policy(summary["checkpoint"])
     assert config.hidden_sizes == (64, 64) and state["global_step"] == summary["global_step"]
 
 

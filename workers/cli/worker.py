@@ -22,7 +22,9 @@ def register(subparsers: Any) -> None:
         default=None,
         help="run jobs as Ray tasks on this cluster ('auto', or host:port of its head)",
     )
-    p.add_argument("--db", default=None, help="SQLAlchemy URL (default: DRIVELAB_DB_URL or ~/.drivelab)")
+    p.add_argument(
+        "--db", default=None, help="SQLAlchemy URL (default: DRIVELAB_DB_URL or ~/.drivelab)"
+    )
     p.add_argument(
         "--exit-when-idle",
         action="store_true",

@@ -246,7 +246,9 @@ class ArcLengthGP(BaseEstimator):
         z = (yy - y_mean) / y_std
         data, step = group_onto_grid(s, z, self.group_step_m, length, bool(self.periodic))
         if self.noise == "heteroscedastic":
-            data = GroupedData(data.x_m, data.count, data.mean, data.sumsq, self._noise_shape(data, step))
+            data = GroupedData(
+                data.x_m, data.count, data.mean, data.sumsq, self._noise_shape(data, step)
+            )
         layout = self.layout()
         theta0 = np.log([self.constant, self.length_scale_m, self.alpha, self.noise_level])
         blocks = lml_blocks(layout, data)
@@ -354,12 +356,14 @@ class ArcLengthGP(BaseEstimator):
 
     # --------------------------------------------------------------- predicting
     def predict(
-        self, s_m: np.ndarray | float, return_latent: bool = False
+        self, s_m: np.ndarray | float, return_latent: bool = False, inflated: bool = True
     ) -> tuple[np.ndarray, np.ndarray]:
         """(mean, std) at stations, interpolated linearly from the 1 m grid (periodic).
 
         std is the predictive (inflated) standard deviation of a new point; with
-        `return_latent=True` it is the latent function's posterior std instead.
+        `return_latent=True` it is the latent function's posterior std instead, and with
+        `inflated=False` the predictive std at the LML-optimal noise (what an exact
+        scikit-learn GP with a WhiteKernel reports).
         """
         check_is_fitted(self, "mean_")
         s = np.atleast_1d(np.asarray(s_m, dtype=np.float64))
@@ -368,7 +372,8 @@ class ArcLengthGP(BaseEstimator):
         mean = self._interp(self.grid_s_m_, self.mean_, s)
         var = self._interp(self.grid_s_m_, self.latent_var_, s)
         if not return_latent:
-            var = var + self._noise_var() * self._interp(self.grid_s_m_, self.noise_shape_, s)
+            noise = self._noise_var() if inflated else self.noise_level_
+            var = var + noise * self._interp(self.grid_s_m_, self.noise_shape_, s)
         return mean, np.sqrt(var)
 
     def band(self) -> tuple[np.ndarray, np.ndarray]:
@@ -444,9 +449,7 @@ class ArcLengthGP(BaseEstimator):
     def _state(self) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
         check_is_fitted(self, "mean_")
         arrays = {k: np.asarray(getattr(self, k)) for k in _STATE_ARRAYS + _POINT_ARRAYS}
-        params = {
-            k: (list(v) if isinstance(v, tuple) else v) for k, v in self.get_params().items()
-        }
+        params = {k: (list(v) if isinstance(v, tuple) else v) for k, v in self.get_params().items()}
         scalars = {k: getattr(self, k) for k in _STATE_SCALARS}
         return arrays, {"kind": "ArcLengthGP", "params": params, "state": scalars}
 

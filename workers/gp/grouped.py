@@ -23,9 +23,11 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy.linalg.lapack import dpotrf, dpotri, dpotrs
+from scipy.ndimage import gaussian_filter1d
 
 LOG_2PI = float(np.log(2.0 * np.pi))
 N_THETA = 4  # log constant, log length scale (m), log alpha, log noise variance
+SLOPE_SMOOTH_M = 4.0  # smoothing of the pilot slope: a few samples, far below length scales
 
 
 @dataclass(frozen=True)
@@ -43,26 +45,65 @@ class GroupedData:
         return int(self.count.sum())
 
 
+def _node_stats(
+    idx: np.ndarray, z: np.ndarray, n_nodes: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    count = np.bincount(idx, minlength=n_nodes).astype(np.float64)
+    total = np.bincount(idx, weights=z, minlength=n_nodes)
+    mean = np.zeros(n_nodes)
+    occupied = count > 0
+    mean[occupied] = total[occupied] / count[occupied]
+    resid = z - mean[idx]
+    sumsq = np.bincount(idx, weights=resid * resid, minlength=n_nodes)
+    return count, mean, sumsq
+
+
+def _pilot_slope(count: np.ndarray, mean: np.ndarray, step: float, periodic: bool) -> np.ndarray:
+    """d(mean)/ds at the nodes from the node means, smoothed over SLOPE_SMOOTH_M."""
+    n = mean.size
+    occupied = count > 0
+    if occupied.sum() < 3:
+        return np.zeros(n)
+    x = np.arange(n, dtype=np.float64)
+    filled = np.interp(x, x[occupied], mean[occupied], period=n if periodic else None)
+    mode = "wrap" if periodic else "nearest"
+    smooth = gaussian_filter1d(filled, SLOPE_SMOOTH_M / step, mode=mode)
+    if periodic:
+        return (np.roll(smooth, -1) - np.roll(smooth, 1)) / (2.0 * step)
+    return np.gradient(smooth, step)
+
+
 def group_onto_grid(
-    s_m: np.ndarray, z: np.ndarray, step_m: float, length_m: float, periodic: bool
+    s_m: np.ndarray,
+    z: np.ndarray,
+    step_m: float,
+    length_m: float,
+    periodic: bool,
+    slope_correct: bool = True,
 ) -> tuple[GroupedData, float]:
-    """Snap points to a grid of about step_m; return the occupied nodes and the exact step."""
+    """Snap points to a grid of about step_m; return the occupied nodes and the exact step.
+
+    With `slope_correct`, each value is first moved along the local slope of the data's
+    mean to its node (y - slope · (s - x_node)): snapping then no longer biases steep
+    stretches such as lane changes (0.15 m of D per m of s), and the result hardly depends
+    on where the grid's nodes fall (a half-step shift moved the mean by 0.09 m without it).
+    """
     if periodic:
         n_nodes = max(1, round(length_m / step_m))
         step = length_m / n_nodes
         idx = np.rint(s_m / step).astype(np.int64) % n_nodes
+        offset = s_m - np.rint(s_m / step) * step
     else:
         n_nodes = max(1, round(length_m / step_m)) + 1
         step = length_m / (n_nodes - 1)
         idx = np.clip(np.rint(s_m / step).astype(np.int64), 0, n_nodes - 1)
-    count = np.bincount(idx, minlength=n_nodes).astype(np.float64)
-    total = np.bincount(idx, weights=z, minlength=n_nodes)
-    occupied = count > 0
-    mean = np.zeros(n_nodes)
-    mean[occupied] = total[occupied] / count[occupied]
-    resid = z - mean[idx]
-    sumsq = np.bincount(idx, weights=resid * resid, minlength=n_nodes)
-    nodes = np.flatnonzero(occupied)
+        offset = s_m - idx * step
+    count, mean, sumsq = _node_stats(idx, z, n_nodes)
+    if slope_correct:
+        slope = _pilot_slope(count, mean, step, periodic)
+        z = z - slope[idx] * offset
+        count, mean, sumsq = _node_stats(idx, z, n_nodes)
+    nodes = np.flatnonzero(count > 0)
     data = GroupedData(
         x_m=nodes * step,
         count=count[nodes],

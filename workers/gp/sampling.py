@@ -23,7 +23,7 @@ import numpy as np
 from scipy.linalg import solve_triangular
 
 from workers.gp.progress import Progress
-from workers.gp.windows import fit_window, in_span, posterior_cov_window
+from workers.gp.windows import WindowModel, fit_window, in_span, posterior_cov_window
 
 if TYPE_CHECKING:
     from workers.gp.estimator import ArcLengthGP
@@ -135,7 +135,7 @@ def draw_bounded_paths(
     # Per chunk: its grid indices, the conditioning indices and the joint Cholesky factor.
     plan = []
     chunks = _chunks(gp)
-    models: dict[int, object] = {}
+    models: dict[int, WindowModel] = {}
     for c, (k, a, b) in enumerate(chunks):
         hi = b if (layout.periodic or c < len(chunks) - 1) else b + 1e-9
         new_idx, new_x = in_span(grid, a, hi, length, layout.periodic)
@@ -157,9 +157,11 @@ def draw_bounded_paths(
         if k not in models:
             models[k] = fit_window(layout, data, theta, k)
         x_all = np.concatenate([cond_x, new_x])
-        cov = posterior_cov_window(models[k], theta, x_all)  # type: ignore[arg-type]
+        cov = posterior_cov_window(models[k], theta, x_all)
         if kind == "predictive":
-            h = gp._interp(grid, gp.noise_shape_, np.mod(x_all, length) if layout.periodic else x_all)
+            h = gp._interp(
+                grid, gp.noise_shape_, np.mod(x_all, length) if layout.periodic else x_all
+            )
             corr = np.exp(-0.5 * ((x_all[:, None] - x_all[None, :]) / ell_noise) ** 2)
             cov = cov + noise_var_norm * np.sqrt(h[:, None] * h[None, :]) * corr
         chol = _robust_cholesky(cov * y_std * y_std)

@@ -51,6 +51,8 @@ def load_kinds() -> dict[str, JobKind]:
         if jk is None:
             continue
         if jk.kind in kinds:
-            raise RuntimeError(f"job kind {jk.kind!r} defined twice: {kinds[jk.kind].module}, {name}")
+            raise RuntimeError(
+                f"job kind {jk.kind!r} defined twice: {kinds[jk.kind].module}, {name}"
+            )
         kinds[jk.kind] = jk
     return kinds

@@ -74,7 +74,6 @@ class GPFitParams(PlaceParams):
     source: Literal["person", "synthetic", "agent", "import"] | None = None
     name: str | None = Field(None, max_length=128)
     include_practice: bool = False
-    samples: int = Field(100, ge=0, le=1000, description="bounded sample paths to draw")
 
 
 class TrainParams(JobParams):

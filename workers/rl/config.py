@@ -24,14 +24,16 @@ class TrainConfig:
     total_steps: int = 1_000_000  # env steps (transitions), summed over the parallel cars
     seed: int = 1
     num_envs: int = 16  # parallel cars in one BatchedDrivingEnv (the paper used one actor)
-    torch_threads: int = 1  # measured: a second thread fights the simulator for the 2 cores
+    torch_threads: int = 1  # while simulating: a second thread fights the simulator (measured)
+    update_threads: int = 1  # during the PPO update the simulator idles; 2 is ~1.8x faster
     # environment
     track: str = "paper"
     layout: str = "paper17"
     layout_seed: int | None = None
     max_rounds: int = 2  # truncation: two completed rounds
     reward: RewardConfig = field(default_factory=lambda: RewardConfig(mode="stochastic"))
-    reference_path: str | None = None  # HumanReference .npz; None: build one from the expert
+    reference_path: str | None = None  # HumanReference .npz or expert folder; None: build
+    expert_seed: int = 0  # seed of the synthetic expert's session and of its GP sample paths
     reward_scale: float = 1.0  # multiplies the reward the learner sees (logs stay unscaled)
     # policy
     policy: PolicyKind = "mdn"  # "gaussian": a single Gaussian, for the ablation
@@ -52,6 +54,7 @@ class TrainConfig:
     vf_coef: float = 0.5
     max_grad_norm: float = 0.5
     target_kl: float | None = None
+    bf16_autocast: bool = False  # bf16 trunk in the update (~2x faster on CPU), fp32 heads
     # batch size (Algorithm 1)
     batch_size: int = 512  # B, transitions per update (initial value when dynamic)
     minibatch_size: int = 256  # MB

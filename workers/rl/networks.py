@@ -59,7 +59,9 @@ class MDNActorCritic(nn.Module):
         self.critic = mlp(obs_dim, hidden_sizes, 1, 1.0)
 
     def mixture(self, obs: torch.Tensor) -> MixtureParams:
-        out = self.actor(obs)
+        # float() keeps the heads and every log-prob in fp32 when the trunk ran under bf16
+        # autocast (the update's option): bf16 log-probs make the PPO ratio too coarse.
+        out = self.actor(obs).float()
         b, k, a = obs.shape[0], self.n_components, self.action_dim
         half = k * a
         # (B, A, K) -> (B, K, A): outputs are grouped per action dimension, as in the paper.
@@ -69,8 +71,8 @@ class MDNActorCritic(nn.Module):
         if self.mixer is None:
             log_w = torch.zeros(b, 1, dtype=out.dtype, device=out.device)
         else:
-            log_w = torch.log_softmax(self.mixer(obs), dim=-1)
+            log_w = torch.log_softmax(self.mixer(obs).float(), dim=-1)
         return MixtureParams(log_weights=log_w, mean=mean, var=var)
 
     def value(self, obs: torch.Tensor) -> torch.Tensor:
-        return self.critic(obs).squeeze(-1)
+        return self.critic(obs).float().squeeze(-1)

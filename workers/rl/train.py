@@ -37,6 +37,7 @@ MetricsFn = Callable[[dict[str, Any]], None]
 
 LAST_CHECKPOINT = "checkpoints/last.pt"
 METRICS_FILE = "metrics.jsonl"
+RSI_RETRIES = 20
 
 
 def _mean(xs: list[float] | list[int]) -> float:
@@ -91,6 +92,7 @@ class Trainer:
             vf_coef=config.vf_coef,
             max_grad_norm=config.max_grad_norm,
             target_kl=config.target_kl,
+            bf16_autocast=config.bf16_autocast,
         )
         self.global_step = 0
         self.update = 0
@@ -112,17 +114,29 @@ class Trainer:
             opts["speed_kmh"] = np.full(self.num_envs, self.config.start_speed_kmh)
         return opts
 
+    def _reset(self, mask: np.ndarray, seed: int | None = None) -> np.ndarray:
+        # The simulator refuses starts inside a barricade or off the road (ValueError, with
+        # nothing reset): draw again; an expert's own samples never hit that in practice.
+        for _ in range(RSI_RETRIES):
+            try:
+                obs, _ = self.env.reset(seed=seed, options=self._reset_options(mask))
+                return np.asarray(obs, dtype=np.float32)
+            except ValueError:
+                if not self.config.rsi:
+                    raise
+        raise ValueError(
+            f"no valid start in {RSI_RETRIES} reference-state draws; check the expert data "
+            "matches the track and layout, or train with rsi=False"
+        )
+
     def _reset_cars(self, mask: np.ndarray) -> np.ndarray:
-        obs, _ = self.env.reset(options=self._reset_options(mask))
-        return np.asarray(obs, dtype=np.float32)
+        return self._reset(mask)
 
     def reset_all(self) -> None:
         """New episodes for every car, seeded from (seed, update): a resumed run starts its
         next rollout from exactly the state the uninterrupted run did."""
         seed = int(self.config.seed) * 1_000_003 + self.update
-        mask = np.ones(self.num_envs, dtype=bool)
-        obs, _ = self.env.reset(seed=seed, options=self._reset_options(mask))
-        self.obs = np.asarray(obs, dtype=np.float32)
+        self.obs = self._reset(np.ones(self.num_envs, dtype=bool), seed)
         self.tracker.clear()
 
     # --- checkpoints --------------------------------------------------------------------
@@ -211,7 +225,11 @@ class Trainer:
             lr = cfg.learning_rate * max(0.0, 1.0 - self.global_step / cfg.total_steps)
         for group in self.optimizer.param_groups:
             group["lr"] = lr
+        if cfg.update_threads != cfg.torch_threads:
+            torch.set_num_threads(cfg.update_threads)
         losses = ppo_update(self.policy, self.optimizer, data, self.hp, self.gen)
+        if cfg.update_threads != cfg.torch_threads:
+            torch.set_num_threads(cfg.torch_threads)
         t2 = time.perf_counter()
         self.global_step += rollout.num_transitions
         self.update += 1
@@ -295,10 +313,11 @@ def make_trainer(
     from workers.rewards import DrivingReward
     from workers.rl.expert import expert_setup
 
-    reference, rsi = expert_setup(config, Path(out_dir))
+    expert = expert_setup(config, Path(out_dir))
+    reference = expert.reference
     reward_fn = DrivingReward(reference.paths(config.reward.mode), config.reward)
     env = build_env(config, reward_fn)
-    band = {
+    band: dict[str, Any] = {
         "grid_step_m": reference.grid_step_m,
         "track_length_m": reference.track_length_m,
         "D_mean": reference.D_mean.astype(np.float32),
@@ -306,7 +325,9 @@ def make_trainer(
         "V_mean": reference.V_mean.astype(np.float32),
         "V_std": reference.V_std.astype(np.float32),
     }
-    return Trainer(config, out_dir, env, rsi if config.rsi else None, band, meta)
+    if expert.human_gp is not None:
+        band["human_gp"] = expert.human_gp  # DriverGP bytes: evaluation compares GP to GP
+    return Trainer(config, out_dir, env, expert.rsi if config.rsi else None, band, meta)
 
 
 def train(

@@ -112,7 +112,12 @@ class JobContext:
     def succeed_in(self, session: Session, result: dict[str, Any]) -> None:
         """Mark the job succeeded in the same transaction as its results (all or nothing)."""
         queue.finish_in(
-            session, self.job_id, self.worker_id, "succeeded", result=result, log_tail=self.log_tail()
+            session,
+            self.job_id,
+            self.worker_id,
+            "succeeded",
+            result=result,
+            log_tail=self.log_tail(),
         )
         self.finished = True
 
@@ -171,7 +176,7 @@ class JobContext:
                 continue
             try:
                 self.beat_once(emit=dirty)
-            except Exception:  # noqa: BLE001 - a busy database must not kill the job
+            except Exception:
                 continue
             last_write = now
             if self.cancel_requested and self._cancel_seen_at is None:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import threading
 import traceback
 from collections.abc import Callable
@@ -59,7 +60,7 @@ def execute(
     except (JobStopped, JobLost):
         # Job code raises JobStopped when it stopped early; a normal return means done.
         stopped = True
-    except Exception:  # noqa: BLE001 - any failure of job code is the job's, not the worker's
+    except Exception:
         error = traceback.format_exc()
         ctx.log(error.strip().splitlines()[-1])
     finally:
@@ -73,10 +74,8 @@ def execute(
         )
         return "succeeded" if ok else "lost"
     # Pick up a cancel flag set since the last heartbeat before deciding.
-    try:
+    with contextlib.suppress(Exception):
         ctx.beat_once(emit=False)
-    except Exception:  # noqa: BLE001 - decided below from what we know
-        pass
     if ctx.lost:
         return "lost"
     tail = ctx.log_tail()

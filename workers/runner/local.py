@@ -7,6 +7,7 @@ start), then makes sure no job of its workers is left marked running.
 
 from __future__ import annotations
 
+import contextlib
 import multiprocessing as mp
 import os
 import signal
@@ -195,10 +196,8 @@ class WorkerPool:
         self._stopping.set()
         for proc in self._procs.values():
             if proc.is_alive() and proc.pid is not None:
-                try:
+                with contextlib.suppress(ProcessLookupError):
                     os.kill(proc.pid, signal.SIGTERM)
-                except ProcessLookupError:
-                    pass
         self.join(grace_s)
         for proc in self._procs.values():
             if proc.is_alive():

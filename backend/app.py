@@ -1,0 +1,69 @@
+"""The FastAPI application: `create_app(settings)`; `drivelab serve` runs it with uvicorn.
+
+Routes live in `backend/routes/` (thin: validate, call db/crud, shape the answer). The API
+process never imports torch: jobs that need it run in the workers.
+"""
+
+from __future__ import annotations
+
+import threading
+from collections.abc import AsyncIterator
+from contextlib import asynccontextmanager
+
+from fastapi import APIRouter, Depends, FastAPI
+from fastapi.middleware.cors import CORSMiddleware
+
+from backend import errors
+from backend.auth import load_or_create_token, require_admin
+from backend.metrics_read import MetricsCache
+from backend.routes import drives, events, experiments_runs, gp, health, jobs, tracks
+from backend.settings import Settings
+from db import open_database
+
+API_PREFIX = "/api"
+
+
+def create_app(settings: Settings | None = None) -> FastAPI:
+    settings = settings or Settings()
+    db = open_database(settings.db_url, migrate=settings.migrate)
+    if settings.admin_token is not None:
+        token, created = settings.admin_token, False
+    else:
+        token, created = load_or_create_token(db.data_dir)
+
+    @asynccontextmanager
+    async def lifespan(_app: FastAPI) -> AsyncIterator[None]:
+        yield
+        app.state.stopping.set()
+        db.dispose()
+
+    app = FastAPI(
+        title="drivelab",
+        summary="Human-like driving policies: demos, GP fits, PPO trainings, evaluations.",
+        version="0.1.0",
+        lifespan=lifespan,
+        max_body_size=settings.max_body_bytes,
+    )
+    app.state.db = db
+    app.state.settings = settings
+    app.state.admin_token = token
+    app.state.token_created = created
+    app.state.stopping = threading.Event()
+    app.state.metrics_cache = MetricsCache()
+
+    if settings.cors_origins:
+        app.add_middleware(
+            CORSMiddleware,
+            allow_origins=settings.cors_origins,
+            allow_methods=["GET", "POST", "DELETE"],
+            allow_headers=["Authorization", "Content-Type", "Last-Event-ID"],
+        )
+    errors.install(app)
+
+    app.include_router(health.router, prefix=API_PREFIX)
+    app.include_router(events.router, prefix=API_PREFIX)  # its own auth (token in the query)
+    protected = APIRouter(prefix=API_PREFIX, dependencies=[Depends(require_admin)])
+    for module in (tracks, drives, gp, experiments_runs, jobs):
+        protected.include_router(module.router)
+    app.include_router(protected)
+    return app

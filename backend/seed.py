@@ -1,0 +1,65 @@
+"""First start: on an empty database, queue the default synthetic expert, its GP fit and a
+short demo training, so that a new user sees a live experiment at once."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from sqlalchemy import func, select
+
+from backend.crud import create_experiment, create_job, create_run
+from backend.schemas import RunIn
+from db.engine import Database
+from db.models import Drive, Experiment, Job
+from workers.jobs.params import RunConfig
+
+DEMO_EXPERIMENT = "demo"
+
+
+@dataclass
+class SeedPlan:
+    participants: int = 4
+    rounds: int = 8
+    practice_rounds: int = 2
+    total_steps: int = 20_000
+    num_envs: int = 4
+
+
+def is_empty(db: Database) -> bool:
+    with db.read() as s:
+        return not any(
+            s.scalar(select(func.count()).select_from(t)) for t in (Job, Drive, Experiment)
+        )
+
+
+def seed(db: Database, plan: SeedPlan | None = None) -> dict[str, int] | None:
+    """Queue demos -> gp-fit -> train on an empty database (one transaction); else None."""
+    plan = plan or SeedPlan()
+    with db.write() as s:
+        # Checked inside the write transaction: two servers starting at once seed once.
+        if any(s.scalar(select(func.count()).select_from(t)) for t in (Job, Drive, Experiment)):
+            return None
+        demos = create_job(
+            s,
+            "demos",
+            {
+                "participants": plan.participants,
+                "rounds": plan.rounds,
+                "practice_rounds": plan.practice_rounds,
+            },
+        )
+        fit = create_job(s, "gp-fit", {}, after_job_id=demos.id)
+        exp = create_experiment(
+            s, DEMO_EXPERIMENT, "Seeded on first start: the synthetic expert and a short PPO run."
+        )
+        run, train = create_run(
+            s,
+            exp.id,
+            RunIn(
+                name="demo-ppo",
+                seed=1,
+                config=RunConfig(total_steps=plan.total_steps, num_envs=plan.num_envs),
+            ),
+            after_job_id=fit.id,
+        )
+        return {"demos": demos.id, "gp_fit": fit.id, "train": train.id, "run": run.id}

@@ -1,0 +1,159 @@
+"""`drivelab serve` as a user runs it: seeding, Ctrl-C, and a kill in the middle of writes."""
+
+from __future__ import annotations
+
+import os
+import signal
+import sqlite3
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import httpx
+import pytest
+
+from backend.server import free_port
+from tests.runner.helpers import wait_for
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+class Serve:
+    def __init__(self, home: Path, *args: str) -> None:
+        self.home = home
+        self.port = free_port()
+        env = {**os.environ, "DRIVELAB_HOME": str(home)}
+        env.pop("DRIVELAB_DB_URL", None)
+        env.pop("DRIVELAB_ADMIN_TOKEN", None)
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", "workers.cli.main", "serve", "--port", str(self.port), *args],
+            cwd=REPO,
+            env=env,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            text=True,
+            start_new_session=True,  # its own process group, like a terminal's foreground job
+        )
+        self.url = f"http://127.0.0.1:{self.port}"
+
+        def up() -> bool:
+            try:
+                return httpx.get(f"{self.url}/api/health", timeout=1).status_code == 200
+            except httpx.HTTPError:
+                assert self.proc.poll() is None, self.output()
+                return False
+
+        wait_for(up, timeout=60, every=0.1)
+        token = (home / "admin_token").read_text().strip()
+        self.client = httpx.Client(
+            base_url=self.url, headers={"Authorization": f"Bearer {token}"}, timeout=10
+        )
+
+    def output(self) -> str:
+        if self.proc.poll() is None:
+            return ""
+        assert self.proc.stdout is not None
+        return self.proc.stdout.read()
+
+    def signal_group(self, sig: int) -> None:
+        os.killpg(self.proc.pid, sig)
+
+    def close(self) -> None:
+        self.client.close()
+        if self.proc.poll() is None:
+            self.signal_group(signal.SIGKILL)
+        self.proc.wait(30)
+
+
+@pytest.fixture
+def home(tmp_path: Path) -> Iterator[Path]:
+    yield tmp_path / "home"
+
+
+def _db_rows(home: Path, sql: str) -> list[tuple]:
+    con = sqlite3.connect(home / "drivelab.db")
+    try:
+        return con.execute(sql).fetchall()
+    finally:
+        con.close()
+
+
+def test_first_start_seeds_and_ctrl_c_leaves_no_job_running(home: Path) -> None:
+    srv = Serve(home, "--workers", "1")
+    try:
+        kinds = [j["kind"] for j in srv.client.get("/api/jobs").json()["items"]]
+        assert sorted(kinds) == ["demos", "gp-fit", "train"]
+        runs = srv.client.get("/api/runs").json()["items"]
+        assert [r["name"] for r in runs] == ["demo-ppo"]
+
+        def demos_running() -> bool:
+            jobs = srv.client.get("/api/jobs", params={"kind": "demos"}).json()["items"]
+            return jobs[0]["status"] == "running" and jobs[0]["progress"] > 0
+
+        wait_for(demos_running, timeout=90, every=0.2)
+        srv.signal_group(signal.SIGINT)  # what Ctrl-C in the terminal does
+        code = srv.proc.wait(60)
+        first_output = srv.output()
+        assert code == 0, first_output
+    finally:
+        srv.close()
+    assert "admin token" in first_output and "stopped" in first_output
+    statuses = _db_rows(home, "SELECT kind, status, attempts FROM jobs ORDER BY id")
+    assert statuses == [("demos", "queued", 0), ("gp-fit", "queued", 0), ("train", "queued", 0)]
+    # A second start does not seed again and does not print the token again.
+    srv = Serve(home, "--workers", "0")
+    try:
+        assert srv.client.get("/api/jobs").json()["total"] == 3
+        srv.signal_group(signal.SIGINT)
+        assert srv.proc.wait(60) == 0
+        assert "admin token" not in srv.output()
+    finally:
+        srv.close()
+
+
+def test_killed_server_keeps_every_acknowledged_write(home: Path) -> None:
+    srv = Serve(home, "--workers", "0", "--no-seed")
+    acked: list[str] = []
+    stop = threading.Event()
+
+    def write(prefix: str) -> None:
+        n = 0
+        while not stop.is_set():
+            name = f"{prefix}-{n}"
+            try:
+                r = srv.client.post(
+                    "/api/experiments", json={"name": name, "description": "x" * 500}
+                )
+            except httpx.HTTPError:
+                return  # the server is gone
+            if r.status_code == 201:
+                acked.append(name)
+            n += 1
+
+    threads = [threading.Thread(target=write, args=(f"w{i}",)) for i in range(4)]
+    for t in threads:
+        t.start()
+    try:
+        wait_for(lambda: len(acked) > 200, timeout=60, every=0.05)
+        srv.signal_group(signal.SIGKILL)  # mid-write, no chance to flush anything
+        srv.proc.wait(10)
+    finally:
+        stop.set()
+        for t in threads:
+            t.join(30)
+        srv.close()
+    assert _db_rows(home, "PRAGMA integrity_check") == [("ok",)]
+    stored = {name for (name,) in _db_rows(home, "SELECT name FROM experiments")}
+    missing = set(acked) - stored
+    assert not missing, f"{len(missing)} acknowledged writes lost"
+    # And the database opens and migrates as usual afterwards.
+    time.sleep(0.1)
+    srv = Serve(home, "--workers", "0", "--no-seed")
+    try:
+        assert srv.client.get("/api/experiments").json()["total"] == len(stored)
+    finally:
+        srv.signal_group(signal.SIGINT)
+        srv.close()

@@ -1,0 +1,100 @@
+"""The learner on the real simulator: training loop, checkpoint, evaluation, the CLI."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+sim = pytest.importorskip("workers.sim")
+
+from workers.cli.main import main  # noqa: E402
+from workers.rewards import HumanReference  # noqa: E402
+
+
+def flat_reference(path: Path, d_m: float = 3.0, v_kmh: float = 70.0) -> Path:
+    """A stand-in expert: right lane, constant speed, over the paper track's lap."""
+    length = sim.get_track("paper").length_m
+    g = round(length)
+    rng = np.random.default_rng(0)
+    HumanReference(
+        grid_step_m=length / g, track_length_m=length,
+        D_mean=np.full(g, d_m), D_std=np.full(g, 0.4),
+        V_mean=np.full(g, v_kmh), V_std=np.full(g, 4.0),
+        D_samples=d_m + 0.4 * rng.standard_normal((4, g)),
+        V_samples=v_kmh + 4.0 * rng.standard_normal((4, g)),
+    ).save(path)  # fmt: skip
+    return path
+
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("train")
+    ref = flat_reference(out / "ref.npz")
+    rc = main([
+        "train", "--steps", "1024", "--out", str(out / "run"), "--reference", str(ref),
+        "--num-envs", "8", "--set", "hidden_sizes=[64,64]", "--set", "batch_size=512",
+        "--no-progress",
+    ])  # fmt: skip
+    assert rc == 0
+    return out / "run"
+
+
+def test_cli_train_on_the_simulator(trained: Path) -> None:
+    rows = [json.loads(x) for x in (trained / "metrics.jsonl").read_text().splitlines()]
+    assert len(rows) == 2 and rows[-1]["global_step"] == 1024
+    assert rows[-1]["charts/episodes"] >= 1  # random driving crashes quickly
+    ends = sum(rows[-1][f"charts/end_reason/{r}"] for r in
+               ("collision", "off_road", "too_slow", "wrong_way", "rounds_completed"))  # fmt: skip
+    assert ends == rows[-1]["charts/episodes"]
+    assert (trained / "expert" / "reference.npz").is_file()
+
+
+def test_cli_evaluate_json_and_png(trained: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    ckpt = trained / "checkpoints" / "last.pt"
+    png = trained / "cmp.png"
+    rc = main(["evaluate", str(ckpt), "--rounds", "1", "--json", "--png", str(png)])
+    assert rc == 0
+    out = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    for key in ("rounds_completed", "collisions", "D_in_band", "V_in_band", "speed_bias_kmh"):
+        assert key in out
+    assert out["rounds_completed"] == 0 and 0.0 <= out["D_in_band"] <= 1.0
+    assert png.stat().st_size > 10_000
+
+
+def test_cli_errors_name_the_fix(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["evaluate", str(tmp_path / "nope.pt")]) == 2
+    assert "pass the path" in capsys.readouterr().err
+    assert main(["train", "--steps", "10", "--num-envs", "5", "--out", str(tmp_path)]) == 2
+    assert "multiple of num_envs" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_short_training_on_an_easy_stretch_improves_the_return(tmp_path: Path) -> None:
+    """No barricades, a right-lane 70 km/h reference, starts anywhere on the lap: within a
+    few minutes the agent learns to hold speed and lane, and the return per step rises."""
+    from workers.rewards import DrivingReward, RewardConfig
+    from workers.rl.config import TrainConfig
+    from workers.rl.rsi import ReferenceStateSampler
+    from workers.rl.train import Trainer
+
+    ref = HumanReference.load(flat_reference(tmp_path / "ref.npz"))
+    cfg = TrainConfig(
+        total_steps=60_000, seed=2, num_envs=16, layout="none",
+        reward=RewardConfig(mode="deterministic"), reward_scale=0.01, bf16_autocast=True,
+    )  # fmt: skip
+    reward = DrivingReward(ref.paths("deterministic"), cfg.reward)
+    env = sim.BatchedDrivingEnv(16, layout="none", reward_fn=reward, autoreset_mode="disabled")
+    trainer = Trainer(cfg, tmp_path, env, ReferenceStateSampler.from_reference(ref))
+    trainer.run()
+    rows = [json.loads(x) for x in (tmp_path / "metrics.jsonl").read_text().splitlines()]
+
+    def per_step(rs: list[dict]) -> float:
+        # reward per step over whole rollouts (terms sum to the reward)
+        keys = [k for k in rs[0] if k.startswith("rewards/")]
+        return float(np.mean([sum(r[k] for k in keys) for r in rs]))
+
+    first, last = per_step(rows[:5]), per_step(rows[-5:])
+    assert last > first + 20.0, (first, last)

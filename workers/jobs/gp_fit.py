@@ -1,0 +1,70 @@
+"""Job kind `gp-fit`: fit D(s), V(s) of one driver's drives and store both fits."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from workers.jobs.params import GPFitParams
+
+KIND = "gp-fit"
+Params = GPFitParams
+
+
+def run(params: GPFitParams, ctx: Any) -> dict[str, Any]:
+    from db.models import GPFit
+    from db.store import find_drives, load_drive
+    from workers.gp.driver import DriverGP
+    from workers.jobs._common import expert_of, json_safe, place_ids
+    from workers.sim import get_track
+
+    with ctx.db.read() as s:
+        driver = params.driver
+        if driver is None:
+            expert = expert_of(s, params.track, params.layout, params.layout_seed)
+            if expert is None:
+                raise ValueError(
+                    f"no expert on {params.track}/{params.layout}: queue a demos job first, "
+                    "or name a driver"
+                )
+            driver = expert.name
+        rows = [
+            d
+            for d in find_drives(
+                s,
+                track=params.track,
+                layout=params.layout,
+                driver=driver,
+                source=params.source,
+                include_practice=params.include_practice,
+            )
+        ]
+        ids = place_ids(s, params.track, params.layout, params.layout_seed)
+        rows = [d for d in rows if ids is not None and d.layout_id == ids[1]]
+        if not rows:
+            raise ValueError(f"driver {driver!r} has no drives on {params.track}/{params.layout}")
+        records = [load_drive(s, d) for d in rows]
+        driver_id, layout_id = rows[0].driver_id, rows[0].layout_id
+    length = get_track(params.track).length_m
+    ctx.log(f"fitting {len(records)} drives of {driver}")
+    gp = DriverGP(length).fit(
+        records, progress=lambda f, m="": (ctx.progress(0.98 * f, m or "fitting"), ctx.check_stop())
+    )
+    summary = json_safe({**gp.summary(), "rounds": gp.rounds_})
+    with ctx.transaction() as s:
+        fit = GPFit(
+            name=params.name or f"{driver} on {params.track}/{params.layout}",
+            layout_id=layout_id,
+            driver_id=driver_id,
+            source=params.source or records[0].source,
+            drive_ids=[d.id for d in rows],
+            track_length_m=float(length),
+            d_model=gp.D_.to_bytes(),
+            v_model=gp.V_.to_bytes(),
+            summary=summary,
+            job_id=ctx.job_id,
+        )
+        s.add(fit)
+        s.flush()
+        result = {"gp_fit_id": fit.id, "driver": driver, "drives": len(rows)}
+        ctx.succeed_in(s, result)
+    return result

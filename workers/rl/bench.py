@@ -1,0 +1,159 @@
+"""The benchmark: train with the stochastic reward on the `paper` track from scratch and
+report, against wall-clock time and env steps, how well the agent drives and how human-like.
+
+    python -m workers.rl.bench --minutes 60 --out out/bench
+
+Every `--eval-every` minutes of training the deterministic policy drives `--eval-rounds`
+rounds from the start line (the evaluation does not count as training time). At the end it
+drives `--rounds` rounds deterministically and stochastically, writes learning_curve.png,
+comparison_{deterministic,stochastic}.png, bench.json and agent.pt (policy only, with the
+command, seed and commit), and prints as its last line one JSON object with `minutes`,
+`env_steps`, `rounds_completed`, `collisions`, `D_in_band`, `V_in_band`, `speed_bias_kmh`
+(those of the final deterministic evaluation).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shlex
+import subprocess
+import sys
+from pathlib import Path
+from typing import Any
+
+PRESETS: dict[str, dict[str, Any]] = {
+    # The paper's learner (Appendix table as settled in DESIGN.md), 16 cars in parallel.
+    "paper": {},
+}
+
+
+def _git_commit() -> str:
+    try:
+        return subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True,
+                              check=True).stdout.strip()  # fmt: skip
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown"
+
+
+def _eval_env(config: Any, rounds: int) -> Any:
+    import workers.sim as sim
+
+    return sim.BatchedDrivingEnv(
+        1, track=config.track, layout=config.layout, layout_seed=config.layout_seed,
+        max_rounds=rounds, autoreset_mode="disabled",
+    )  # fmt: skip
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m workers.rl.bench", description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)  # fmt: skip
+    ap.add_argument("--minutes", type=float, default=60.0, help="training wall-clock budget")
+    ap.add_argument("--out", type=Path, default=Path("out/bench"))
+    ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--preset", choices=sorted(PRESETS), default="paper")
+    ap.add_argument("--reward", choices=("deterministic", "stochastic"), default="stochastic")
+    ap.add_argument("--eval-every", type=float, default=10.0, help="minutes between evaluations")
+    ap.add_argument("--eval-rounds", type=int, default=2)
+    ap.add_argument("--rounds", type=int, default=2, help="rounds of the final evaluation")
+    ap.add_argument("--reference", type=Path, default=None, help="HumanReference .npz or folder")
+    ap.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a TrainConfig field (JSON value)",
+    )
+    ap.add_argument("--resume", type=Path, default=None)
+    args = ap.parse_args(argv)
+
+    import torch
+
+    from workers.cli.train import parse_sets
+    from workers.rewards.config import RewardConfig
+    from workers.rl.checkpoint import export_policy
+    from workers.rl.config import TrainConfig
+    from workers.rl.evaluate import evaluate_policy
+    from workers.rl.plots import comparison_png, learning_curve_png
+    from workers.rl.train import make_trainer
+
+    values: dict[str, Any] = {
+        **PRESETS[args.preset],
+        "seed": args.seed,
+        "total_steps": 10**9,  # the time budget ends the run
+        "reward": RewardConfig(mode=args.reward),
+        "reference_path": str(args.reference) if args.reference else None,
+        **parse_sets(args.set),
+    }
+    config = TrainConfig.from_dict(values)
+    out: Path = args.out
+    out.mkdir(parents=True, exist_ok=True)
+    command = shlex.join(["python", "-m", "workers.rl.bench", *(argv or sys.argv[1:])])
+    meta = {"command": command, "seed": str(args.seed), "commit": _git_commit(),
+            "preset": args.preset}  # fmt: skip
+    trainer = make_trainer(config, out, meta=meta)
+    if args.resume is not None:
+        trainer.load(args.resume)
+    band = trainer.human_band
+    eval_env = _eval_env(config, args.eval_rounds)
+    budget_s = args.minutes * 60.0
+    points: list[dict[str, Any]] = []
+    returns: list[float] = []
+
+    def evaluate_point() -> dict[str, Any]:
+        res = evaluate_policy(trainer.policy, eval_env, band, args.eval_rounds, "deterministic",
+                              seed=0, fit_gp=False)  # fmt: skip
+        trainer.policy.train()
+        recent = [r for r in returns[-20:] if r == r]
+        point = {
+            "minutes": round(trainer.elapsed_s / 60.0, 2),
+            "env_steps": trainer.global_step,
+            "train_return": sum(recent) / len(recent) if recent else None,
+            **{k: v for k, v in res.summary().items() if k != "end_reasons"},
+            "end_reasons": res.end_reasons,
+        }
+        points.append(point)
+        (out / "curve.jsonl").open("a").write(json.dumps(point) + "\n")
+        print(json.dumps(point), flush=True)
+        return point
+
+    def on_metrics(row: dict[str, Any]) -> None:
+        ret = row.get("charts/episodic_return")
+        if ret is not None:
+            returns.append(float(ret))
+
+    next_eval = trainer.elapsed_s + args.eval_every * 60.0
+    while trainer.elapsed_s < budget_s:
+        stop_at = min(next_eval, budget_s)
+        trainer.run(should_stop=lambda t=stop_at: trainer.elapsed_s >= t, on_metrics=on_metrics)
+        torch.set_num_threads(config.torch_threads)
+        evaluate_point()
+        next_eval += args.eval_every * 60.0
+    ckpt = trainer.save()
+    learning_curve_png(points, out / "learning_curve.png",
+                       title=f"PPO-MDN, {args.reward} reward, preset {args.preset}")  # fmt: skip
+    final: dict[str, Any] = {}
+    env = _eval_env(config, args.rounds)
+    for mode in ("deterministic", "stochastic"):
+        res = evaluate_policy(trainer.policy, env, band, args.rounds, mode, seed=0)  # type: ignore[arg-type]
+        comparison_png(res, band, out / f"comparison_{mode}.png", title=f"agent ({mode})")
+        final[mode] = res.summary()
+    agent = export_policy(ckpt, out / "agent.pt", meta)
+    det = final["deterministic"]
+    result = {
+        "minutes": round(trainer.elapsed_s / 60.0, 2),
+        "env_steps": trainer.global_step,
+        "rounds_completed": det["rounds_completed"],
+        "collisions": det["collisions"],
+        "D_in_band": det["D_in_band"],
+        "V_in_band": det["V_in_band"],
+        "speed_bias_kmh": det["speed_bias_kmh"],
+    }
+    report = {**result, "final": final, "curve": points, "agent": str(agent), "meta": meta}
+    (out / "bench.json").write_text(json.dumps(report, indent=2))
+    print(json.dumps(result))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
