@@ -43,6 +43,9 @@ def load_or_create_token(data_dir: Path) -> tuple[str, bool]:
 
 bearer = HTTPBearer(auto_error=False, description="the admin token")
 
+# The checks are async on purpose: a sync dependency costs a trip through the thread pool
+# on every request, and comparing two strings never blocks.
+
 
 def _check(request: Request, supplied: str | None) -> None:
     expected: str = request.app.state.admin_token
@@ -54,14 +57,14 @@ def _check(request: Request, supplied: str | None) -> None:
         )
 
 
-def require_admin(
+async def require_admin(
     request: Request,
     creds: Annotated[HTTPAuthorizationCredentials | None, Depends(bearer)],
 ) -> None:
     _check(request, creds.credentials if creds else None)
 
 
-def require_admin_or_query(
+async def require_admin_or_query(
     request: Request,
     creds: Annotated[HTTPAuthorizationCredentials | None, Depends(bearer)],
     token: Annotated[str | None, Query(max_length=256, description="for EventSource")] = None,

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+from collections.abc import AsyncIterator, Iterator
 from typing import Annotated
 
 from fastapi import Depends, Request
@@ -11,11 +11,13 @@ from sqlalchemy.orm import Session
 from db.engine import Database
 
 
-def get_database(request: Request) -> Database:
+async def get_database(request: Request) -> Database:
     return request.app.state.db
 
 
-def get_session(request: Request) -> Iterator[Session]:
+async def get_session(request: Request) -> AsyncIterator[Session]:
+    # Async: making a Session does not touch the database (it connects on first use, in
+    # the route's worker thread), and each sync dependency would cost a thread-pool trip.
     with request.app.state.db.read() as session:
         yield session
 

@@ -109,12 +109,20 @@ def encode(session: Session, key: Key) -> bytes:
     return json.dumps(body, separators=(",", ":")).encode()
 
 
-def read(session: Session, cache: MetricsCache, key: Key) -> tuple[bytes, str]:
-    """(JSON body, ETag) of the series for `key`."""
+async def read(session: Session, cache: MetricsCache, key: Key) -> tuple[bytes, str]:
+    """(JSON body, ETag) of the series for `key`.
+
+    Runs on the event loop: the version check and a cache hit take well under a
+    millisecond and never wait on a lock (WAL readers do not), and skipping the thread-pool
+    trip is what lets one process serve a dashboard poll storm. Encoding a changed series
+    can take longer, so that part goes to a worker thread.
+    """
+    from fastapi.concurrency import run_in_threadpool
+
     ver = version(session, key[0], key[1], key[2])
     etag = f'"m{key[0]}-{ver[0]}-{ver[1]}-{abs(hash(key)) % 10**8}"'
     body = cache.get(key, ver)
     if body is None:
-        body = encode(session, key)
+        body = await run_in_threadpool(encode, session, key)
         cache.put(key, ver, body)
     return body, etag

@@ -52,12 +52,20 @@ def make_engine(url: str | None = None, **kwargs: Any) -> Engine:
 
     if parsed.database not in (None, "", ":memory:"):
         Path(parsed.database).expanduser().parent.mkdir(parents=True, exist_ok=True)
-    engine = create_engine(
-        url,
-        # Workers and API threads share connections from the pool; SQLite itself serialises.
-        connect_args={"check_same_thread": False, "timeout": 30},
-        **kwargs,
-    )
+    if parsed.database in (None, "", ":memory:"):
+        engine = create_engine(url, connect_args={"check_same_thread": False}, **kwargs)
+    else:
+        engine = create_engine(
+            url,
+            # Workers and API threads share connections from the pool; SQLite itself
+            # serialises writers. The overflow is unbounded on purpose: an SQLite connection
+            # is just an open file, and a bounded pool can make an async route wait for a
+            # connection on the event loop, which is the very thread that would return one.
+            connect_args={"check_same_thread": False, "timeout": 30},
+            pool_size=kwargs.pop("pool_size", 16),
+            max_overflow=kwargs.pop("max_overflow", -1),
+            **kwargs,
+        )
 
     @event.listens_for(engine, "connect")
     def _on_connect(dbapi_conn: Any, _record: Any) -> None:

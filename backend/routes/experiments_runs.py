@@ -79,7 +79,7 @@ def new_run(session: TxDep, experiment_id: PathId, body: RunIn) -> RunCreated:
 
 
 @router.get("/runs", response_model=Page[RunOut])
-def list_runs(
+async def list_runs(
     session: SessionDep,
     experiment_id: Annotated[int | None, Query(ge=1, le=MAX_ID)] = None,
     status: Literal["queued", "running", "succeeded", "failed", "cancelled"] | None = None,
@@ -88,6 +88,12 @@ def list_runs(
     limit: Limit = 50,
     offset: Offset = 0,
 ) -> Page[RunOut]:
+    """Runs, filtered, sorted and paginated.
+
+    Async with the query inline: the dashboard's hot read. A page is at most 1000 rows of
+    an indexed SQLite read (a few ms at worst, no lock waits in WAL mode), cheaper than the
+    thread-pool trip a sync route pays on every call.
+    """
     q = select(Run)
     if experiment_id is not None:
         q = q.where(Run.experiment_id == experiment_id)
@@ -110,7 +116,7 @@ def get_run(session: SessionDep, run_id: PathId) -> RunOut:
 
 
 @router.get("/runs/{run_id}/metrics", response_model=RunMetrics)
-def run_metrics(
+async def run_metrics(
     request: Request,
     session: SessionDep,
     run_id: PathId,
@@ -118,7 +124,8 @@ def run_metrics(
     names: Annotated[str | None, Query(max_length=2000, description="comma-separated")] = None,
     limit: Annotated[int, Query(ge=1, le=1_000_000, description="points at most")] = 100_000,
 ) -> Response:
-    """Metric points after `since_step`, one series per name, in step order.
+    """Metric points after `since_step`, one series per name, in step order (async: see
+    `backend.metrics_read.read`).
 
     Sends an ETag; with `If-None-Match` an unchanged series answers 304 and no body.
     """
@@ -126,7 +133,7 @@ def run_metrics(
         raise not_found("run", run_id)
     wanted = tuple(sorted({n.strip() for n in (names or "").split(",") if n.strip()}))
     key = (run_id, since_step, wanted, limit)
-    body, etag = metrics_read.read(session, request.app.state.metrics_cache, key)
+    body, etag = await metrics_read.read(session, request.app.state.metrics_cache, key)
     headers = {"ETag": etag, "Cache-Control": "no-cache"}
     if request.headers.get("if-none-match") == etag:
         return Response(status_code=304, headers=headers)

@@ -3,9 +3,9 @@ from __future__ import annotations
 from importlib.metadata import PackageNotFoundError, version
 
 from fastapi import APIRouter, Request
+from sqlalchemy import text
 
 from backend.schemas import Health
-from db.migrate import current_revision
 
 router = APIRouter(tags=["health"])
 
@@ -17,11 +17,12 @@ def _version() -> str:
         return "0"
 
 
+VERSION = _version()
+
+
 @router.get("/health", response_model=Health)
 def health(request: Request) -> Health:
     """Liveness and the schema revision; needs no token."""
-    return Health(
-        status="ok",
-        schema_revision=current_revision(request.app.state.db.engine),
-        version=_version(),
-    )
+    with request.app.state.db.read() as s:
+        revision = s.scalar(text("SELECT version_num FROM alembic_version"))
+    return Health(status="ok", schema_revision=revision, version=VERSION)

@@ -18,7 +18,9 @@ TOKEN = "test-token-0123456789abcdef"
 
 @pytest.fixture
 def settings(db_url: str) -> Settings:
-    return Settings(db_url=db_url, admin_token=TOKEN, cors_origins=[], max_body_bytes=64 * 1024)
+    return Settings(
+        db_url=db_url, admin_token=TOKEN, cors_origins=[], max_body_bytes=2 * 1024 * 1024
+    )
 
 
 @pytest.fixture

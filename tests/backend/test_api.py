@@ -143,11 +143,11 @@ def test_metrics_since_step(client: TestClient, settings: Settings) -> None:
     assert client.get("/api/runs/999/metrics").status_code == 404
 
 
-def test_upload_is_size_limited(client: TestClient) -> None:
-    r = client.post(
-        "/api/drives/csv", content=b"x" * (65 * 1024), headers={"Content-Type": "text/csv"}
-    )
+def test_upload_is_size_limited(client: TestClient, settings: Settings) -> None:
+    too_big = b"x" * (settings.max_body_bytes + 1)
+    r = client.post("/api/drives/csv", content=too_big, headers={"Content-Type": "text/csv"})
     assert r.status_code == 413
+    assert client.get("/api/drives").json()["total"] == 0
 
 
 def test_job_queue_via_api(client: TestClient, settings: Settings) -> None:

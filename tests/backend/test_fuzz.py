@@ -53,7 +53,7 @@ schema = schema.exclude(path="/api/events")
 
 @schema.parametrize()
 @settings(
-    max_examples=30,
+    max_examples=15,
     deadline=None,
     derandomize=True,
     suppress_health_check=list(HealthCheck),

@@ -124,3 +124,16 @@ def test_every_change_is_an_event(db: Database) -> None:
     with db.read() as s:
         statuses = [e.data["status"] for e in s.scalars(select(Event).order_by(Event.id))]
     assert statuses == ["queued", "running", "succeeded"]
+
+
+def test_prune_keeps_the_newest_events(db: Database) -> None:
+    for _ in range(5):
+        _enqueue(db)
+    assert queue.prune_events(db, keep=2) == 3
+    with db.read() as s:
+        ids = list(s.scalars(select(Event.id).order_by(Event.id)))
+    assert ids == [4, 5]
+    # Ids are never reused: the next event still comes after every id a client saw.
+    _enqueue(db)
+    with db.read() as s:
+        assert s.scalar(select(Event.id).order_by(Event.id.desc()).limit(1)) == 6

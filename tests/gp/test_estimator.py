@@ -106,3 +106,19 @@ def test_matches_exact_sklearn_on_a_short_stretch() -> None:
     m_f, sd_f = fast.predict(grid, inflated=False)
     assert np.max(np.abs(m_f - m_e)) < 0.05
     assert np.max(np.abs(sd_f - sd_e) / sd_e) < 0.02
+
+
+def test_a_gap_in_the_data_reverts_to_the_prior(short_track: SyntheticRounds) -> None:
+    """Rounds that ended early leave stretches without data: the band widens there."""
+    r = short_track
+    keep = (r.s_m < 300.0) | (r.s_m > 800.0)
+    gp = ArcLengthGP(r.track_length_m, name="V").fit(r.s_m[keep], r.V_kmh[keep], r.round_ids[keep])
+    latent_sd = gp.predict(gp.grid_s_m_, return_latent=True)[1]
+    in_gap = (gp.grid_s_m_ > 500.0) & (gp.grid_s_m_ < 600.0)
+    with_data = (gp.grid_s_m_ > 850.0) & (gp.grid_s_m_ < 950.0)
+    assert latent_sd[in_gap].min() > 5.0 * latent_sd[with_data].max()
+    assert gp.std_[in_gap].min() > 1.5 * gp.std_[with_data].max()
+    assert gp.coverage_ >= 0.99
+    paths = gp.sample_paths(5, seed=0)
+    lo, hi = gp.band()
+    assert np.all((paths >= lo) & (paths <= hi))

@@ -98,3 +98,26 @@ def test_short_training_on_an_easy_stretch_improves_the_return(tmp_path: Path) -
 
     first, last = per_step(rows[:5]), per_step(rows[-5:])
     assert last > first + 20.0, (first, last)
+
+
+def test_cli_resume_continues_the_step_count(trained: Path, tmp_path: Path) -> None:
+    ckpt = trained / "checkpoints" / "last.pt"
+    out = tmp_path / "resumed"
+    import shutil
+
+    shutil.copytree(trained / "expert", out / "expert")
+    rc = main(["train", "--resume", str(ckpt), "--steps", "1536", "--out", str(out),
+               "--no-progress"])  # fmt: skip
+    assert rc == 0
+    rows = [json.loads(x) for x in (out / "metrics.jsonl").read_text().splitlines()]
+    assert rows[0]["update"] == 3 and rows[-1]["global_step"] == 1536
+
+
+def test_evaluate_pretrained(capsys: pytest.CaptureFixture[str]) -> None:
+    from workers.cli.evaluate import PRETRAINED
+
+    if not PRETRAINED.is_file():
+        pytest.skip("no pretrained agent shipped yet")
+    assert main(["evaluate", "--pretrained", "--rounds", "1", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert {"rounds_completed", "collisions", "D_in_band", "V_in_band"} <= set(out)

@@ -78,8 +78,10 @@ def handle(args: argparse.Namespace) -> int:
     print(f"  D in human band   {s['D_in_band']:.1%}   mean |ΔD| {s['D_mae_m']:.2f} m")
     print(f"  V in human band   {s['V_in_band']:.1%}   mean |ΔV| {s['V_mae_kmh']:.1f} km/h")
     print(f"  speed bias        {s['speed_bias_kmh']:+.1f} km/h (agent − human)")
+    if s.get("gp_comparison") is None:
+        print("  GP comparison     needs two completed rounds")
     for k, v in (s.get("gp_comparison") or {}).items():
-        print(f"  GP {k:<15}{v:.3f}")
+        print(f"  GP {k:<24}{v:.3f}")
     if args.png is not None:
         print(f"  figure            {args.png}")
     return 0

@@ -21,11 +21,17 @@ def register(subparsers: Any) -> None:
     p.add_argument(
         "--reward",
         choices=("deterministic", "stochastic"),
-        default="stochastic",
-        help="human GP means (deterministic) or one sample path per episode",
+        default=None,
+        help="human GP means (deterministic) or one sample path per episode (stochastic, "
+        "the default; a resumed run keeps its own)",
     )
-    p.add_argument("--steps", type=int, default=1_000_000, help="env steps in total")
-    p.add_argument("--seed", type=int, default=1)
+    p.add_argument(
+        "--steps",
+        type=int,
+        default=None,
+        help="env steps in total (default 1,000,000; a resumed run: its own)",
+    )
+    p.add_argument("--seed", type=int, default=None, help="default 1 (a resumed run: its own)")
     p.add_argument("--out", type=Path, default=Path("out/train"), help="output folder")
     p.add_argument("--resume", type=Path, default=None, help="checkpoint to continue from")
     p.add_argument("--num-envs", type=int, default=None, help="parallel cars (default 16)")
@@ -78,13 +84,18 @@ def config_from_args(args: argparse.Namespace) -> Any:
     from workers.rewards.config import RewardConfig
     from workers.rl.config import TrainConfig
 
-    values: dict[str, Any] = {"total_steps": args.steps, "seed": args.seed}
+    values: dict[str, Any] = {"total_steps": 1_000_000, "seed": 1}
     if args.resume is not None:
         from workers.rl.checkpoint import load_checkpoint
 
         # A resumed run keeps the checkpoint's settings; only the options given here change.
-        values = {**load_checkpoint(args.resume)["config"], **values}
-    values["reward"] = RewardConfig(mode=args.reward)
+        values = dict(load_checkpoint(args.resume)["config"])
+    if args.steps is not None:
+        values["total_steps"] = args.steps
+    if args.seed is not None:
+        values["seed"] = args.seed
+    if args.reward is not None or "reward" not in values:
+        values["reward"] = RewardConfig(mode=args.reward or "stochastic")
     optional = {
         "num_envs": args.num_envs, "track": args.track, "layout": args.layout,
         "policy": args.policy, "learning_rate": args.lr,

@@ -11,6 +11,9 @@
 3. fit time at 1x, 2x and 4x track length (the expert's rounds tiled);
 4. coverage of the 99 % band and the time to draw 100 bounded sample paths of D and V.
 
+`segment_max_abs_dmean` is D's (m); V's (km/h) is the extra key
+`segment_max_abs_dmean_V_kmh`; `segment_max_rel_dsigma` is the worse of D and V.
+
 Goals (issue 4): D and V in <= 5 s; >= 100x faster than exact with max |Δmean| <= 0.05 m
 (0.2 km/h) and max relative |Δσ| <= 2 %; 4x length <= 5x time; coverage >= 99.0 %.
 """

@@ -14,6 +14,7 @@ from workers.gp.progress import Progress, scaled
 
 VARIABLES = ("D", "V")
 UNITS = {"D": "m", "V": "km/h"}
+SHAREABLE = ("points_s_m_", "points_round_")
 
 
 class DriveLike(Protocol):
@@ -111,13 +112,14 @@ class DriverGP:
         n: int = 100,
         seed: int = 0,
         kind: Literal["predictive", "latent"] = "predictive",
+        progress: Progress | None = None,
     ) -> tuple[np.ndarray, np.ndarray]:
         """(D paths, V paths), each (n, G) and inside its 99 % band; seeds derive from `seed`."""
         self._check_fitted()
         seed_d, seed_v = np.random.SeedSequence(seed).generate_state(2)
         return (
-            self.D_.sample_paths(n, int(seed_d), kind=kind),
-            self.V_.sample_paths(n, int(seed_v), kind=kind),
+            self.D_.sample_paths(n, int(seed_d), kind, scaled(progress, 0.0, 0.5, "D: ")),
+            self.V_.sample_paths(n, int(seed_v), kind, scaled(progress, 0.5, 1.0, "V: ")),
         )
 
     def summary(self) -> dict[str, Any]:
@@ -127,11 +129,16 @@ class DriverGP:
     def to_bytes(self) -> bytes:
         arrays: dict[str, np.ndarray] = {}
         metas: dict[str, Any] = {}
-        for key, gp in self.fits().items():
-            a, m = gp._state()
-            arrays.update({f"{key}__{k}": v for k, v in a.items()})
+        states = {key: gp._state() for key, gp in self.fits().items()}
+        # D and V usually share their stations and round ids: store those once.
+        shared = [k for k in SHAREABLE if np.array_equal(states["D"][0][k], states["V"][0][k])]
+        for k in shared:
+            arrays[f"shared__{k}"] = states["D"][0][k]
+        for key, (a, m) in states.items():
+            arrays.update({f"{key}__{k}": v for k, v in a.items() if k not in shared})
             metas[key] = m
         meta = {
+            "shared": shared,
             "kind": "DriverGP",
             "track_length_m": self.track_length_m,
             "noise": self.noise,
@@ -151,6 +158,7 @@ class DriverGP:
         for key in VARIABLES:
             prefix = f"{key}__"
             sub = {k[len(prefix) :]: v for k, v in arrays.items() if k.startswith(prefix)}
+            sub.update({k: arrays[f"shared__{k}"] for k in meta.get("shared", [])})
             setattr(out, f"{key}_", ArcLengthGP._from_state(sub, meta["fits"][key]))
         out.driver_ = meta["driver"]
         out.rounds_ = list(meta["rounds"])

@@ -119,15 +119,16 @@ def rq_kernel(
 ) -> tuple[np.ndarray, np.ndarray | None]:
     """C · (1 + d²/(2αℓ²))^(-α) and its gradient in (log C, log ℓ, log α), stacked last."""
     c, ell, alpha = np.exp(theta[:3])
-    u = 1.0 + d2 / (2.0 * alpha * ell * ell)
-    base = u ** (-alpha)
-    k = c * base
+    r = d2 / (2.0 * alpha * ell * ell)
+    log_u = np.log1p(r)  # one log serves the kernel and both gradients
+    k = c * np.exp(-alpha * log_u)
     if not with_grad:
         return k, None
+    q = r / (1.0 + r)
     grad = np.empty((*d2.shape, 3))
     grad[..., 0] = k
-    grad[..., 1] = c * base / u * d2 / (ell * ell)
-    grad[..., 2] = k * (-alpha * np.log(u) + d2 / (2.0 * ell * ell * u))
+    grad[..., 1] = 2.0 * alpha * k * q  # d k / d log ℓ
+    grad[..., 2] = alpha * k * (q - log_u)  # d k / d log α
     return k, grad
 
 

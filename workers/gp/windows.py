@@ -136,6 +136,9 @@ def fit_window(layout: WindowLayout, data: GroupedData, theta: np.ndarray, k: in
     lo = layout.core_start_m[k] - layout.margin_m
     hi = layout.core_end_m[k] + layout.margin_m
     idx, xu = in_span(data.x_m, lo, hi, layout.length_m, layout.periodic)
+    if idx.size == 0:
+        # No data near this window (rounds that ended early): the prior holds there.
+        return WindowModel(x_m=xu, chol=np.zeros((0, 0)), alpha=np.zeros(0))
     noise = float(np.exp(theta[3]))
     kmat, _ = rq_kernel((xu[:, None] - xu[None, :]) ** 2, theta, with_grad=False)
     kmat[np.diag_indices_from(kmat)] += noise * data.h[idx] / data.count[idx]

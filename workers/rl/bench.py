@@ -25,6 +25,9 @@ from typing import Any
 PRESETS: dict[str, dict[str, Any]] = {
     # The paper's learner (Appendix table as settled in DESIGN.md), 16 cars in parallel.
     "paper": {},
+    # The same algorithm and hyperparameters with the update's MLP trunks in bf16 (heads,
+    # log-probs and losses in fp32): ~1.35x faster updates measured on this machine.
+    "paper-bf16": {"bf16_autocast": True},
 }
 
 
@@ -122,6 +125,7 @@ def main(argv: list[str] | None = None) -> int:
         if ret is not None:
             returns.append(float(ret))
 
+    evaluate_point()  # the untrained (or resumed) policy: the curve's first point
     next_eval = trainer.elapsed_s + args.eval_every * 60.0
     while trainer.elapsed_s < budget_s:
         stop_at = min(next_eval, budget_s)
@@ -130,8 +134,11 @@ def main(argv: list[str] | None = None) -> int:
         evaluate_point()
         next_eval += args.eval_every * 60.0
     ckpt = trainer.save()
+    from workers.rl.metrics import read_metrics
+
     learning_curve_png(points, out / "learning_curve.png",
-                       title=f"PPO-MDN, {args.reward} reward, preset {args.preset}")  # fmt: skip
+                       title=f"PPO-MDN, {args.reward} reward, preset {args.preset}",
+                       metrics_rows=read_metrics(out / "metrics.jsonl"))  # fmt: skip
     final: dict[str, Any] = {}
     env = _eval_env(config, args.rounds)
     for mode in ("deterministic", "stochastic"):

@@ -18,6 +18,18 @@ class TrainConfig:
     5 epochs, 3 Gaussians, dynamic batch size from B = 512, MB = 256 (Algorithm 1), reference
     state initialisation with speed ~ U(30, 90) km/h. Settled deviations (DESIGN.md): Adam
     step 3e-4 (the table's 1e-1 diverges), minibatch 256 (the table's 1024 is an option).
+
+    Algorithm 1 with parallel cars: B counts the transitions of all cars together, each car
+    contributes B / num_envs steps, and episodes continue across updates (the value of the
+    last state is bootstrapped), so an episode longer than one rollout is not cut. The
+    paper's single actor, which resets after every update, is `num_envs=1,
+    reset_after_update=True` (update_on_completed_rounds is on by default). Every
+    checkpoint_every_updates all cars start new episodes from a seeded reset: that is what
+    makes a resumed run continue exactly as the uninterrupted one.
+
+    reward_scale: the paper does not say how it scaled rewards; per-step rewards of up to
+    ~100 (km/h) would give values of ~5,000, so the learner sees reward · 0.01 (logs and
+    returns stay unscaled).
     """
 
     # run
@@ -34,7 +46,7 @@ class TrainConfig:
     reward: RewardConfig = field(default_factory=lambda: RewardConfig(mode="stochastic"))
     reference_path: str | None = None  # HumanReference .npz or expert folder; None: build
     expert_seed: int = 0  # seed of the synthetic expert's session and of its GP sample paths
-    reward_scale: float = 1.0  # multiplies the reward the learner sees (logs stay unscaled)
+    reward_scale: float = 0.01  # multiplies the reward the learner sees (logs: unscaled)
     # policy
     policy: PolicyKind = "mdn"  # "gaussian": a single Gaussian, for the ablation
     n_components: int = 3

@@ -155,7 +155,11 @@ def evaluate_policy(
     policy.eval()
     trace, attempt, reasons, done = drive(policy, env, rounds, mode, seed)
     m = band_measures(trace["station_in_lap"], trace["D"], trace["V"], band)
-    comparison = agent_gp_comparison(trace, attempt, band) if fit_gp and len(trace["s"]) else None
+    # A GP of the agent is only comparable along the whole lap when it drove whole rounds
+    # (a fit extrapolates over stations it never reached); a fit needs two rounds.
+    comparison = None
+    if fit_gp and done >= 2:
+        comparison = agent_gp_comparison(trace, attempt, band)
     return EvalResult(
         rounds_completed=done,
         collisions=reasons.get("collision", 0),

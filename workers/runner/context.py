@@ -23,6 +23,27 @@ from db.engine import Database
 from db.models import Event, MetricPoint, Run
 
 
+def _insert_new(session: Session, rows: list[dict[str, Any]]) -> int:
+    """Insert metric points, skipping (run, step, name) keys already stored."""
+    dialect = session.get_bind().dialect.name
+    if dialect in ("sqlite", "postgresql"):
+        if dialect == "sqlite":
+            stmt = sqlite_insert(MetricPoint).values(rows).on_conflict_do_nothing()
+        else:
+            from sqlalchemy.dialects.postgresql import insert as pg_insert
+
+            stmt = pg_insert(MetricPoint).values(rows).on_conflict_do_nothing()
+        return int(session.execute(stmt).rowcount or 0)  # type: ignore[attr-defined]
+    # Any other database: look first (we hold the job, so no one else writes this run).
+    n = 0
+    for row in rows:
+        if session.get(MetricPoint, (row["run_id"], row["step"], row["name"])) is None:
+            session.add(MetricPoint(**row))
+            n += 1
+    session.flush()
+    return n
+
+
 class JobLost(Exception):
     """The job is no longer ours (requeued after a missed heartbeat, or finished)."""
 
@@ -132,13 +153,7 @@ class JobContext:
         with self.transaction() as s:
             if not rows:
                 return 0
-            if s.bind is not None and s.get_bind().dialect.name == "sqlite":
-                stmt = sqlite_insert(MetricPoint).values(rows).on_conflict_do_nothing()
-            else:
-                from sqlalchemy.dialects.postgresql import insert as pg_insert
-
-                stmt = pg_insert(MetricPoint).values(rows).on_conflict_do_nothing()
-            n = int(s.execute(stmt).rowcount or 0)  # type: ignore[attr-defined]
+            n = _insert_new(s, rows)
             if n:
                 run = s.get(Run, self.run_id)
                 if run is not None and step > run.last_step:

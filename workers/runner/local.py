@@ -26,6 +26,7 @@ from workers.runner.context import JobContext
 from workers.runner.execute import execute
 
 HARD_CANCEL_EXIT = 75  # a worker that gave up on a job which ignored its cancel flag
+PRUNE_EVERY_S = 300.0  # how often a worker trims the live-update log
 
 
 @dataclass
@@ -69,6 +70,7 @@ def worker_loop(
     kinds = load_kinds()
     done = 0
     last_sweep = 0.0
+    last_prune = time.monotonic()
     while not stop.is_set():
         now = time.monotonic()
         if now - last_sweep > max(settings.heartbeat_s, 1.0):
@@ -76,6 +78,9 @@ def worker_loop(
             # requeue the same job twice.
             queue.requeue_stale(db, settings.stale_after_s)
             last_sweep = now
+        if now - last_prune > PRUNE_EVERY_S:
+            queue.prune_events(db)
+            last_prune = now
         claimed = queue.claim(db, worker_id, kinds=list(kinds))
         if claimed is None:
             if settings.exit_when_idle:
