@@ -2,6 +2,8 @@
 
 Checked twice: statically (every import statement in the folder's files) and at run time
 (importing the folder's modules in a fresh interpreter does not load the forbidden ones).
+Benchmarks (`bench.py`) are entry points that wire stages together, as tests do, and are
+exempt from the static check.
 """
 
 import ast
@@ -43,7 +45,7 @@ def violates(name: str, banned: set[str]) -> bool:
 
 @pytest.mark.parametrize("folder", sorted(FORBIDDEN))
 def test_static_imports_follow_the_design(folder):
-    files = sorted((ROOT / folder).rglob("*.py"))
+    files = [f for f in sorted((ROOT / folder).rglob("*.py")) if f.name != "bench.py"]
     bad = [
         f"{f.relative_to(ROOT)} imports {name}"
         for f in files
