@@ -9,9 +9,11 @@ from __future__ import annotations
 import threading
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
+from pathlib import Path
 
 from fastapi import APIRouter, Depends, FastAPI
 from fastapi.middleware.cors import CORSMiddleware
+from fastapi.staticfiles import StaticFiles
 
 from backend import errors
 from backend.auth import load_or_create_token, require_admin
@@ -21,6 +23,7 @@ from backend.settings import Settings
 from db import open_database
 
 API_PREFIX = "/api"
+WEB_DIR = Path(__file__).resolve().parents[1] / "web"
 
 
 def create_app(settings: Settings | None = None) -> FastAPI:
@@ -66,4 +69,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     for module in (tracks, drives, gp, experiments_runs, jobs):
         protected.include_router(module.router)
     app.include_router(protected)
+    if WEB_DIR.is_dir():
+        # The browser pages (no secrets in them; every API call they make needs the token).
+        app.mount("/", StaticFiles(directory=WEB_DIR, html=True), name="web")
     return app

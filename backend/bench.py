@@ -17,6 +17,7 @@ import argparse
 import asyncio
 import json
 import multiprocessing as mp
+import os
 import statistics
 import sys
 import tempfile
@@ -36,6 +37,16 @@ def _serve(url: str, port: int, ready: Any) -> None:
 
     app = create_app(Settings(db_url=url, admin_token=TOKEN, sse_poll_s=0.1))
     server = Server(app, host=HOST, port=port, log_level="error")
+    parent = os.getppid()
+
+    def watch() -> None:
+        # Never outlive the benchmark, even if it was killed.
+        while not server.should_exit:
+            if os.getppid() != parent:
+                server.stop()
+            time.sleep(0.5)
+
+    threading.Thread(target=watch, daemon=True).start()
     ready.set()
     server.run()
 

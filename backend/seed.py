@@ -1,5 +1,9 @@
-"""First start: on an empty database, queue the default synthetic expert, its GP fit and a
-short demo training, so that a new user sees a live experiment at once."""
+"""First start: on an empty database, queue the default synthetic expert, its GP fit, a
+short demo training and its evaluation, so that a new user sees a live experiment at once.
+
+On this 2-core machine the chain takes about 2 minutes with one worker: demos ~20 s,
+GP fit ~5 s, 60 k training steps ~1.5 min (live metrics all along), evaluation seconds.
+"""
 
 from __future__ import annotations
 
@@ -21,7 +25,8 @@ class SeedPlan:
     participants: int = 4
     rounds: int = 8
     practice_rounds: int = 2
-    total_steps: int = 20_000
+    total_steps: int = 60_000
+    eval_rounds: int = 2
     num_envs: int = 4
 
 
@@ -62,4 +67,13 @@ def seed(db: Database, plan: SeedPlan | None = None) -> dict[str, int] | None:
             ),
             after_job_id=fit.id,
         )
-        return {"demos": demos.id, "gp_fit": fit.id, "train": train.id, "run": run.id}
+        ev = create_job(
+            s, "evaluate", {"run_id": run.id, "rounds": plan.eval_rounds}, after_job_id=train.id
+        )
+        return {
+            "demos": demos.id,
+            "gp_fit": fit.id,
+            "train": train.id,
+            "evaluate": ev.id,
+            "run": run.id,
+        }

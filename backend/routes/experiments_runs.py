@@ -87,7 +87,7 @@ async def list_runs(
     sort: RunSort = "-created_at",
     limit: Limit = 50,
     offset: Offset = 0,
-) -> Page[RunOut]:
+) -> Response:
     """Runs, filtered, sorted and paginated.
 
     Async with the query inline: the dashboard's hot read. A page is at most 1000 rows of
@@ -104,10 +104,21 @@ async def list_runs(
     col = getattr(Run, sort.lstrip("-"))
     order = col.desc() if sort.startswith("-") else col.asc()
     total = session.scalar(select(func.count()).select_from(q.subquery())) or 0
-    rows = session.scalars(q.order_by(order, Run.id.desc()).limit(limit).offset(offset)).all()
-    return Page(
-        items=[RunOut.model_validate(r) for r in rows], total=total, limit=limit, offset=offset
+    # Plain rows and a pre-encoded body: ORM objects and FastAPI's second validation of
+    # the returned model cost more than the query on this path.
+    rows = session.execute(
+        q.with_only_columns(*Run.__table__.columns)
+        .order_by(order, Run.id.desc())
+        .limit(limit)
+        .offset(offset)
+    ).all()
+    page = Page[RunOut](
+        items=[RunOut.model_validate(r._mapping) for r in rows],
+        total=total,
+        limit=limit,
+        offset=offset,
     )
+    return Response(page.model_dump_json(), media_type="application/json")
 
 
 @router.get("/runs/{run_id}", response_model=RunOut)

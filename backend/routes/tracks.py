@@ -1,8 +1,11 @@
 from __future__ import annotations
 
-from typing import Annotated, Any
+import json
+from functools import lru_cache
+from typing import Annotated
 
 from fastapi import APIRouter, Query
+from fastapi.responses import Response
 
 from backend.errors import field_error, not_found
 from backend.schemas import LayoutOut, TrackOut
@@ -33,15 +36,25 @@ def list_layouts() -> list[LayoutOut]:
     return [LayoutOut(name=n) for n in LAYOUTS]
 
 
-@router.get("/tracks/{name}/geometry")
+@lru_cache(maxsize=32)
+def _geometry_json(name: str, layout: str, layout_seed: int | None) -> bytes:
+    # Half a second to build, the same every time: tracks and layouts are data.
+    from workers.sim.export import geometry_dict
+
+    return json.dumps(geometry_dict(name, layout, layout_seed), separators=(",", ":")).encode()
+
+
+@router.get(
+    "/tracks/{name}/geometry",
+    responses={200: {"content": {"application/json": {"schema": {"type": "object"}}}}},
+)
 def geometry(
     name: str,
     layout: Annotated[str, Query(max_length=64)] = "none",
     layout_seed: Annotated[int | None, Query(ge=0, le=2**31 - 1)] = None,
-) -> dict[str, Any]:
+) -> Response:
     """Centerline, road edges, lane divider and obstacle polygons, in metres."""
     from workers.sim import LAYOUTS, TRACKS
-    from workers.sim.export import geometry_dict
 
     if name not in TRACKS:
         raise not_found("track", repr(name))
@@ -49,4 +62,4 @@ def geometry(
         raise field_error(
             ["query", "layout"], f"unknown layout; choose one of {', '.join(LAYOUTS)}", layout
         )
-    return geometry_dict(name, layout, layout_seed)
+    return Response(_geometry_json(name, layout, layout_seed), media_type="application/json")

@@ -168,3 +168,15 @@ def test_job_queue_via_api(client: TestClient, settings: Settings) -> None:
     assert [j["id"] for j in listed["items"]] == [job["id"]]
     c = client.post(f"/api/jobs/{job['id']}/cancel").json()
     assert c["status"] == "running" and c["cancel_requested"]
+
+
+def test_openapi_docs_and_static_pages(anon: TestClient) -> None:
+    assert anon.get("/docs").status_code == 200
+    spec = anon.get("/openapi.json").json()
+    assert "/api/runs/{run_id}/metrics" in spec["paths"]
+    from backend.app import WEB_DIR
+
+    figures = sorted((WEB_DIR / "figures").glob("*.png"))
+    if figures:  # the web folder is served as it is, without a token
+        r = anon.get(f"/figures/{figures[0].name}")
+        assert r.status_code == 200 and r.headers["content-type"] == "image/png"

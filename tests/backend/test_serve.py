@@ -85,7 +85,7 @@ def test_first_start_seeds_and_ctrl_c_leaves_no_job_running(home: Path) -> None:
     srv = Serve(home, "--workers", "1")
     try:
         kinds = [j["kind"] for j in srv.client.get("/api/jobs").json()["items"]]
-        assert sorted(kinds) == ["demos", "gp-fit", "train"]
+        assert sorted(kinds) == ["demos", "evaluate", "gp-fit", "train"]
         runs = srv.client.get("/api/runs").json()["items"]
         assert [r["name"] for r in runs] == ["demo-ppo"]
 
@@ -102,11 +102,16 @@ def test_first_start_seeds_and_ctrl_c_leaves_no_job_running(home: Path) -> None:
         srv.close()
     assert "admin token" in first_output and "stopped" in first_output
     statuses = _db_rows(home, "SELECT kind, status, attempts FROM jobs ORDER BY id")
-    assert statuses == [("demos", "queued", 0), ("gp-fit", "queued", 0), ("train", "queued", 0)]
+    assert statuses == [
+        ("demos", "queued", 0),
+        ("gp-fit", "queued", 0),
+        ("train", "queued", 0),
+        ("evaluate", "queued", 0),
+    ]
     # A second start does not seed again and does not print the token again.
     srv = Serve(home, "--workers", "0")
     try:
-        assert srv.client.get("/api/jobs").json()["total"] == 3
+        assert srv.client.get("/api/jobs").json()["total"] == 4
         srv.signal_group(signal.SIGINT)
         assert srv.proc.wait(60) == 0
         assert "admin token" not in srv.output()

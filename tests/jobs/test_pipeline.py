@@ -158,3 +158,35 @@ def test_stored_path_is_relative_to_the_artifact_folder(seeded: tuple[Database, 
     with database.read() as s:
         for ck in s.scalars(select(Checkpoint)):
             assert not Path(ck.path).is_absolute()
+
+
+def test_results_through_the_api(seeded: tuple[Database, int]) -> None:
+    from fastapi.testclient import TestClient
+
+    from backend.app import create_app
+    from backend.settings import Settings
+
+    database, _ = seeded
+    token = "jobs-test-token-0123456789"
+    app = create_app(Settings(db_url=str(database.url), admin_token=token))
+    with TestClient(app, headers={"Authorization": f"Bearer {token}"}) as c:
+        runs = c.get("/api/runs", params={"status": "succeeded", "sort": "id"}).json()["items"]
+        assert runs
+        run = runs[0]
+        cks = c.get(f"/api/runs/{run['id']}/checkpoints").json()
+        r = c.get(f"/api/checkpoints/{cks[-1]['id']}/download")
+        assert r.status_code == 200
+        assert hashlib.sha256(r.content).hexdigest() == cks[-1]["sha256"]
+        assert r.headers["x-checksum-sha256"] == cks[-1]["sha256"]
+        m = c.get(f"/api/runs/{run['id']}/metrics", params={"names": "losses/value"}).json()
+        assert m["series"]["losses/value"]["step"][-1] == run["last_step"]
+        full = c.get(f"/api/runs/{run['id']}/metrics")
+        again = c.get(
+            f"/api/runs/{run['id']}/metrics", headers={"If-None-Match": full.headers["etag"]}
+        )
+        assert again.status_code == 304
+        evals = c.get("/api/evaluations", params={"run_id": run["id"]}).json()["items"]
+        assert evals and evals[0]["rounds"] == 1
+        queued = c.post(f"/api/runs/{run['id']}/evaluations", json={"rounds": 2})
+        assert queued.status_code == 202 and queued.json()["params"]["run_id"] == run["id"]
+        assert c.post("/api/runs/999/evaluations", json={}).status_code == 404

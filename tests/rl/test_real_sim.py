@@ -121,3 +121,18 @@ def test_evaluate_pretrained(capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["evaluate", "--pretrained", "--rounds", "1", "--json"]) == 0
     out = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert {"rounds_completed", "collisions", "D_in_band", "V_in_band"} <= set(out)
+
+
+@pytest.mark.slow
+def test_bench_smoke(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from workers.rl import bench
+
+    ref = flat_reference(tmp_path / "ref.npz")
+    rc = bench.main(["--minutes", "0.05", "--eval-every", "0.05", "--out", str(tmp_path / "b"),
+                     "--reference", str(ref), "--set", "hidden_sizes=[32,32]"])  # fmt: skip
+    assert rc == 0
+    last = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert set(last) == {"minutes", "env_steps", "rounds_completed", "collisions", "D_in_band",
+                         "V_in_band", "speed_bias_kmh"}  # fmt: skip
+    for name in ("learning_curve.png", "comparison_deterministic.png", "agent.pt", "bench.json"):
+        assert (tmp_path / "b" / name).is_file()

@@ -14,6 +14,7 @@ class Params(BaseModel):
     seconds: float = 0.0  # how long to work
     fail: bool = False
     ignore_stop: bool = False
+    crash: bool = False  # the process dies under the job (a lost worker or node)
 
 
 KIND = "test-work"
@@ -33,6 +34,8 @@ def run(params: Params, ctx: Any) -> dict[str, Any]:
             ctx.check_stop()
         ctx.progress((time.monotonic() - t0) / max(params.seconds, 1e-9), "working")
         time.sleep(0.02)
+    if params.crash:
+        os._exit(13)
     if params.fail:
         raise RuntimeError("asked to fail")
     return {"job": ctx.job_id}

@@ -127,3 +127,35 @@ def test_pool_stop_leaves_no_job_running(db: Database, db_url: str) -> None:
     assert _statuses(db) == {"queued": 2}
     assert all(job(db, i).attempts == 0 for i in ids)
     assert requeued == []  # the workers gave their jobs back themselves
+
+
+def test_workers_stop_when_their_parent_is_killed(db: Database, db_url: str) -> None:
+    import subprocess
+    import sys
+
+    [a] = enqueue_work(db, 1, seconds=120)
+    env = {**os.environ, "DRIVELAB_DB_URL": db_url, "PYTHONPATH": str(Path.cwd())}
+    parent = subprocess.Popen(
+        [sys.executable, "-m", "workers.cli.main", "worker", "-n", "1"],
+        env=env,
+        stderr=subprocess.DEVNULL,
+    )
+    try:
+        wait_for(lambda: job(db, a).status == "running", timeout=60)
+        child_pid = int(str(job(db, a).worker_id).split(":")[1])
+        parent.kill()  # SIGKILL: the pool cannot tell its workers anything
+        parent.wait(10)
+        wait_for(lambda: job(db, a).status == "queued", timeout=30)
+        assert job(db, a).attempts == 0  # given back, not lost
+
+        def gone() -> bool:
+            try:
+                os.kill(child_pid, 0)
+            except ProcessLookupError:
+                return True
+            return False
+
+        wait_for(gone, timeout=30)
+    finally:
+        if parent.poll() is None:
+            parent.kill()

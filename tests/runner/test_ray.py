@@ -12,7 +12,7 @@ from pathlib import Path
 import pytest
 from sqlalchemy import select
 
-from db import Database
+from db import Database, queue
 from db.models import Job
 from tests.runner.helpers import TEST_KINDS, enqueue_work
 
@@ -35,6 +35,8 @@ def test_ray_worker_runs_each_job_once_and_writes_results_back(
     out = tmp_path / "ran.txt"
     ids = enqueue_work(db, 12, out=str(out), seconds=0.05)
     [failing] = enqueue_work(db, 1, fail=True)
+    with db.write() as s:
+        crashing = queue.enqueue(s, "test-work", {"crash": True}, max_attempts=2).id
     env = {
         **os.environ,
         "DRIVELAB_JOB_MODULES": TEST_KINDS,
@@ -58,3 +60,6 @@ def test_ray_worker_runs_each_job_once_and_writes_results_back(
     assert all(jobs[i].status == "succeeded" and jobs[i].result == {"job": i} for i in ids)
     assert all(jobs[i].worker_id and jobs[i].worker_id.startswith("ray:") for i in ids)
     assert jobs[failing].status == "failed" and "asked to fail" in jobs[failing].error
+    # A task whose process died is requeued at once, until its attempts are used up.
+    assert jobs[crashing].status == "failed" and jobs[crashing].attempts == 2
+    assert "ray task failed" in jobs[crashing].error

@@ -70,8 +70,9 @@ def _serve(args: argparse.Namespace) -> int:
         seeded = seed(db)
         if seeded:
             print(
-                "drivelab: empty database; queued the synthetic expert, its GP fit and a demo"
-                f" training (jobs {seeded['demos']}-{seeded['train']}, run {seeded['run']})",
+                "drivelab: empty database; queued the synthetic expert, its GP fit, a demo"
+                f" training and its evaluation (jobs {seeded['demos']}-{seeded['evaluate']},"
+                f" run {seeded['run']})",
                 file=sys.stderr,
             )
     pool = WorkerPool(url, args.workers) if args.workers else None

@@ -71,6 +71,7 @@ def ppo_update(
         k: [] for k in ("policy", "value", "entropy", "old_approx_kl", "approx_kl", "grad_norm")
     }
     stopped_early = False
+    skipped = 0
     for _epoch in range(hp.update_epochs):
         perm = torch.randperm(b, generator=generator)
         for start in range(0, b, hp.minibatch_size):
@@ -102,6 +103,11 @@ def ppo_update(
                 v_loss = 0.5 * ((new_value - ret) ** 2).mean()
             ent_loss = ent.mean()
             loss = pg_loss - hp.ent_coef * ent_loss + hp.vf_coef * v_loss
+            if not torch.isfinite(loss):
+                # A non-finite loss (an exploding ratio) would poison Adam's moments and
+                # every later update: skip this minibatch and count it.
+                skipped += 1
+                continue
             optimizer.zero_grad()
             loss.backward()
             stats["grad_norm"].append(_clip_grads(policy, hp.max_grad_norm))
@@ -111,16 +117,25 @@ def ppo_update(
             stats["entropy"].append(ent_loss.item())
             stats["old_approx_kl"].append(old_approx_kl.item())
             stats["approx_kl"].append(approx_kl.item())
-        if hp.target_kl is not None and stats["approx_kl"][-1] > hp.target_kl:
+        if (
+            hp.target_kl is not None
+            and stats["approx_kl"]
+            and stats["approx_kl"][-1] > hp.target_kl
+        ):
             stopped_early = True
             break
     ev = explained_variance(data.values.numpy(), data.returns.numpy())
     # Loss values are the means over the last epoch's minibatches (what CleanRL logs is the
     # last minibatch; the mean is less noisy).
     n_last = max(1, -(-b // hp.minibatch_size))
-    out = {f"losses/{k}": float(np.mean(v[-n_last:])) for k, v in stats.items() if k != "grad_norm"}
+    out = {
+        f"losses/{k}": float(np.mean(v[-n_last:])) if v else float("nan")
+        for k, v in stats.items()
+        if k != "grad_norm"
+    }
     out["losses/clipfrac"] = float(np.mean(clipfracs))
     out["losses/explained_variance"] = ev
-    out["losses/grad_norm"] = float(np.mean(stats["grad_norm"]))
+    out["losses/grad_norm"] = float(np.mean(stats["grad_norm"])) if stats["grad_norm"] else 0.0
     out["losses/early_stop"] = float(stopped_early)
+    out["losses/skipped_minibatches"] = float(skipped)
     return out

@@ -104,6 +104,18 @@ def worker_loop(
     return done
 
 
+def stop_with_parent(stop: threading.Event, every_s: float = 1.0) -> None:
+    """Set `stop` when the parent process dies (it was killed and could not stop us)."""
+    parent = os.getppid()
+
+    def watch() -> None:
+        while not stop.wait(every_s):
+            if os.getppid() != parent:
+                stop.set()
+
+    threading.Thread(target=watch, name="parent-watch", daemon=True).start()
+
+
 def _child_main(url: str, slot: int, settings: WorkerSettings) -> None:
     stop = threading.Event()
 
@@ -113,6 +125,7 @@ def _child_main(url: str, slot: int, settings: WorkerSettings) -> None:
 
     signal.signal(signal.SIGINT, _on_signal)
     signal.signal(signal.SIGTERM, _on_signal)
+    stop_with_parent(stop)
     db = open_database(url, migrate=False)
     try:
         worker_loop(db, make_worker_id(slot), stop, settings)

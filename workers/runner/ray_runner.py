@@ -48,7 +48,7 @@ def requeue_lost(db: Any, job_id: int, worker_id: str, reason: str) -> str:
     """The task died: requeue while attempts remain (an attempt was used), else fail."""
     from sqlalchemy import select
 
-    from db.models import Job
+    from db.models import Job, utcnow
 
     with db.write() as s:
         job = s.scalar(
@@ -61,6 +61,7 @@ def requeue_lost(db: Any, job_id: int, worker_id: str, reason: str) -> str:
             job.status, job.message = "queued", f"{reason}; requeued"
         else:
             job.status, job.error = "failed", f"{reason}; gave up after {job.attempts} attempts"
+            job.finished_at = utcnow()
         s.flush()
         s.add(queue.job_event(job))
         return job.status
