@@ -42,12 +42,19 @@ def integrate(
     substeps: int,
     dt: float,
     poses: np.ndarray,
+    centers: np.ndarray,
+    near_m: float,
+    near: np.ndarray,
 ) -> None:
     """Advance every active car by `substeps` physics steps, in place.
 
-    `poses[n, k]` receives (x, y, heading) after substep k, for the collision check.
+    `poses[n, k]` receives (x, y, heading) after substep k, and `near[n, k]` whether the
+    car is then within `near_m` of an obstacle center (where a collision query is due).
     """
+    near2 = near_m * near_m
     for n in range(x.shape[0]):
+        for k in range(substeps):
+            near[n, k] = False
         if not active[n]:
             for k in range(substeps):
                 poses[n, k, 0], poses[n, k, 1], poses[n, k, 2] = x[n], y[n], h[n]
@@ -65,3 +72,8 @@ def integrate(
             y[n] += vn * np.sin(h[n]) * dt
             v[n] = vn
             poses[n, k, 0], poses[n, k, 1], poses[n, k, 2] = x[n], y[n], h[n]
+            for j in range(centers.shape[0]):
+                dx, dy = x[n] - centers[j, 0], y[n] - centers[j, 1]
+                if dx * dx + dy * dy < near2:
+                    near[n, k] = True
+                    break

@@ -103,6 +103,8 @@ class SimCore:
         self.prev_obs = np.zeros((n, OBS_SIZE))
         self.rays = np.zeros((n, NUM_RAYS))
         self._poses = np.zeros((n, SUBSTEPS, 3))
+        self._near = np.zeros((n, SUBSTEPS), dtype=np.bool_)
+        self._centers = np.ascontiguousarray(self.layout.centers.reshape(-1, 2))
         self._all = np.ones(n, dtype=bool)
 
     # --- pymunk ----------------------------------------------------------------------------
@@ -276,9 +278,9 @@ class SimCore:
         prev_station_lap = self.station_lap.copy()
         integrate(
             self.x, self.y, self.h, self.v, self.steer, self.torque, active, SUBSTEPS, DT_S,
-            self._poses,
+            self._poses, self._centers, NEAR_OBSTACLE_M, self._near,
         )  # fmt: skip
-        collided = self._check_collisions(active)
+        collided = self._check_collisions()
         self._observe_cars(active)
         L = self.track.length_m
         ds = (self.station_lap - prev_station_lap + L / 2) % L - L / 2
@@ -319,15 +321,11 @@ class SimCore:
             reward = np.where(active, np.asarray(reward, dtype=np.float64), 0.0)
         return StepResult(reward, terminated, truncated, reason, terms)
 
-    def _check_collisions(self, active: np.ndarray) -> np.ndarray:
+    def _check_collisions(self) -> np.ndarray:
         collided = np.zeros(self.n, dtype=bool)
-        centers = self.layout.centers
-        if len(centers) == 0:
+        near = self._near
+        if not near.any():
             return collided
-        # Distances from every substep pose to every barricade center: (n, k, m).
-        diff = self._poses[:, :, None, :2] - centers[None, None, :, :]
-        near = (np.einsum("nkmc,nkmc->nkm", diff, diff) < NEAR_OBSTACLE_M**2).any(axis=2)
-        near &= active[:, None]
         for i in np.flatnonzero(near.any(axis=1)):
             for k in np.flatnonzero(near[i]):
                 px, py, ph = self._poses[i, k]
