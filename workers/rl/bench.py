@@ -6,10 +6,10 @@ report, against wall-clock time and env steps, how well the agent drives and how
 Every `--eval-every` minutes of training the deterministic policy drives `--eval-rounds`
 rounds from the start line (the evaluation does not count as training time). At the end it
 drives `--rounds` rounds deterministically and stochastically, writes learning_curve.png,
-comparison_{deterministic,stochastic}.png, bench.json and agent.pt (policy only, with the
-command, seed and commit), and prints as its last line one JSON object with `minutes`,
-`env_steps`, `rounds_completed`, `collisions`, `D_in_band`, `V_in_band`, `speed_bias_kmh`
-(those of the final deterministic evaluation).
+comparison_{deterministic,stochastic}.png, bench.json, agent.pt (the final policy, with the
+command, seed and commit) and best_agent.pt (the best evaluated policy), and prints as its
+last line one JSON object with `minutes`, `env_steps`, `rounds_completed`, `collisions`,
+`D_in_band`, `V_in_band`, `speed_bias_kmh` (those of the final deterministic evaluation).
 """
 
 from __future__ import annotations
@@ -115,6 +115,9 @@ def main(argv: list[str] | None = None) -> int:
             **{k: v for k, v in res.summary().items() if k != "end_reasons"},
             "end_reasons": res.end_reasons,
         }
+        # Keep the policy of every evaluation: PPO can lose a good policy later, and the
+        # best evaluated one (no collision, most rounds, most D in band) is what ships.
+        point["checkpoint"] = str(trainer.save(out / "checkpoints" / f"eval-{len(points):02d}.pt"))
         points.append(point)
         (out / "curve.jsonl").open("a").write(json.dumps(point) + "\n")
         print(json.dumps(point), flush=True)
@@ -146,6 +149,9 @@ def main(argv: list[str] | None = None) -> int:
         comparison_png(res, band, out / f"comparison_{mode}.png", title=f"agent ({mode})")
         final[mode] = res.summary()
     agent = export_policy(ckpt, out / "agent.pt", meta)
+    best = max(points, key=lambda p: (p["collisions"] == 0, p["rounds_completed"], p["D_in_band"]))
+    best_agent = export_policy(best["checkpoint"], out / "best_agent.pt",
+                               {**meta, "evaluated_at_minutes": str(best["minutes"])})  # fmt: skip
     det = final["deterministic"]
     result = {
         "minutes": round(trainer.elapsed_s / 60.0, 2),
@@ -156,7 +162,8 @@ def main(argv: list[str] | None = None) -> int:
         "V_in_band": det["V_in_band"],
         "speed_bias_kmh": det["speed_bias_kmh"],
     }
-    report = {**result, "final": final, "curve": points, "agent": str(agent), "meta": meta}
+    report = {**result, "final": final, "curve": points, "agent": str(agent),
+              "best_agent": str(best_agent), "best_point": best, "meta": meta}  # fmt: skip
     (out / "bench.json").write_text(json.dumps(report, indent=2))
     print(json.dumps(result))
     return 0
