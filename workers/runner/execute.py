@@ -50,6 +50,11 @@ def execute(
         hard_cancel_s=hard_cancel_s,
         on_hard_cancel=on_hard_cancel,
     )
+    # A task that starts late (a Ray task waiting for a worker process) may find its job
+    # requeued and taken over meanwhile: then it must not run the work a second time.
+    ctx.beat_once(emit=False)
+    if ctx.lost:
+        return "lost"
     ctx.log(f"attempt {claimed.attempts} on {worker_id}")
     ctx.start()
     error = ""

@@ -102,6 +102,10 @@ def run_ray(
         while not stop.is_set():
             now = time.monotonic()
             if now - last_sweep > max(settings.heartbeat_s, 1.0):
+                # The driver holds every in-flight task: it heartbeats their jobs itself, so
+                # a task still waiting for a Ray worker process is not taken for dead.
+                for job_id, worker_id in inflight.values():
+                    queue.heartbeat(db, job_id, worker_id)
                 queue.requeue_stale(db, settings.stale_after_s)
                 last_sweep = now
             while len(inflight) < parallel:
