@@ -59,4 +59,8 @@ schema = schema.exclude(path="/api/events")
     suppress_health_check=list(HealthCheck),
 )
 def test_no_request_makes_a_server_error(case: schemathesis.Case) -> None:
-    case.call_and_validate(headers=AUTH, checks=[not_a_server_error, response_schema_conformance])
+    # call_and_validate raises when a check fails; the status is asserted here as well.
+    response = case.call_and_validate(
+        headers=AUTH, checks=[not_a_server_error, response_schema_conformance]
+    )
+    assert response.status_code < 500
