@@ -17,7 +17,7 @@ from fastapi.staticfiles import StaticFiles
 
 from backend import errors
 from backend.auth import load_or_create_token, require_admin
-from backend.metrics_read import MetricsCache
+from backend.response_cache import VersionedCache
 from backend.routes import drives, events, experiments_runs, gp, health, jobs, tracks
 from backend.settings import Settings
 from db import open_database
@@ -52,7 +52,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.state.admin_token = token
     app.state.token_created = created
     app.state.stopping = threading.Event()
-    app.state.metrics_cache = MetricsCache()
+    app.state.response_cache = VersionedCache()
 
     if settings.cors_origins:
         app.add_middleware(
@@ -66,7 +66,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.include_router(health.router, prefix=API_PREFIX)
     app.include_router(events.router, prefix=API_PREFIX)  # its own auth (token in the query)
     protected = APIRouter(prefix=API_PREFIX, dependencies=[Depends(require_admin)])
-    for module in (tracks, drives, gp, experiments_runs, jobs):
+    # The dashboard's polled reads first: routes are matched in order.
+    for module in (experiments_runs, jobs, drives, gp, tracks):
         protected.include_router(module.router)
     app.include_router(protected)
     if WEB_DIR.is_dir():

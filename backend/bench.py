@@ -3,9 +3,12 @@
 A server process (the real app under uvicorn, on a throwaway database in a temporary
 folder) and this process as the load: `--clients` concurrent HTTP/1.1 keep-alive clients
 alternate between listing runs (`GET /api/runs?limit=50`) and reading a run's 10 k metric
-points (`GET /api/runs/{id}/metrics`), for a fixed number of requests (bounded in time too).
-Then the SSE delay: metric points are written the way a worker writes them, and the time
-until a subscribed client receives each one is measured.
+points (`GET /api/runs/{id}/metrics`), for a fixed number of requests (bounded in time too),
+while a writer records a training update (10 metric points and the run's newest step, as a
+worker does) every `--write-every-s`: each write changes both answers, so the server's
+cached answers change all through the measurement. Then the SSE delay: metric points are
+written the way a worker writes them, and the time until a subscribed client receives each
+one is measured.
 
 The last line printed is one JSON object: rps, p50_ms, p99_ms, sse_delay_s (the worst of
 the samples), plus details.
@@ -107,6 +110,39 @@ class _Conn:
             self.writer.close()
 
 
+class _Writer:
+    """A training's metric writes, in a thread, every `period_s` until stopped."""
+
+    def __init__(self, url: str, run_id: int, names: int, period_s: float) -> None:
+        self.url, self.run_id, self.names, self.period_s = url, run_id, names, period_s
+        self.writes = 0
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._loop, name="bench-writer", daemon=True)
+
+    def _loop(self) -> None:
+        from db import metrics, open_database
+
+        db = open_database(self.url, migrate=False)
+        step = 10**8
+        while not self._stop.wait(self.period_s):
+            step += 512
+            with db.write() as s:
+                values = {f"metric/{j}": step * 1e-6 + j for j in range(self.names)}
+                metrics.record(s, self.run_id, step, values)
+            self.writes += 1
+        db.dispose()
+
+    def __enter__(self) -> _Writer:
+        if self.period_s > 0:
+            self._thread.start()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self._stop.set()
+        if self._thread.is_alive():
+            self._thread.join(10)
+
+
 async def _load(
     port: int, run_id: int, clients: int, requests: int, max_s: float
 ) -> tuple[list[float], float, int, int]:
@@ -150,8 +186,7 @@ def _sse_delays(base: str, url: str, run_id: int, samples: int) -> list[float]:
     import httpx
 
     from backend.sse_client import read_events
-    from db import open_database
-    from db.models import Event, MetricPoint
+    from db import metrics, open_database
 
     db = open_database(url, migrate=False)
     sent: dict[int, float] = {}
@@ -178,14 +213,7 @@ def _sse_delays(base: str, url: str, run_id: int, samples: int) -> list[float]:
     for k in range(samples):
         step = 10**9 + k
         with db.write() as s:
-            s.add(MetricPoint(run_id=run_id, step=step, name="bench/sse", value=float(k)))
-            s.add(
-                Event(
-                    topic="metrics",
-                    run_id=run_id,
-                    data={"run_id": run_id, "step": step, "values": {"bench/sse": float(k)}},
-                )
-            )
+            metrics.record(s, run_id, step, {"bench/sse": float(k)})
             sent[step] = time.perf_counter()  # just before the commit: a slight overestimate
         time.sleep(0.137)  # off the server's poll period, so delays sample its whole phase
     t.join(30)
@@ -202,6 +230,12 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--metric-steps", type=int, default=1000)
     p.add_argument("--metric-names", type=int, default=10)
     p.add_argument("--sse-samples", type=int, default=20)
+    p.add_argument(
+        "--write-every-s",
+        type=float,
+        default=0.25,
+        help="a training update written this often during the load (0: none)",
+    )
     args = p.parse_args(argv)
 
     from backend.server import free_port
@@ -217,9 +251,10 @@ def main(argv: list[str] | None = None) -> int:
         try:
             base = f"http://{HOST}:{port}"
             _wait_up(base, ready)
-            lat, wall, errors, points = asyncio.run(
-                _load(port, run_id, args.clients, args.requests, args.max_seconds)
-            )
+            with _Writer(url, run_id, args.metric_names, args.write_every_s) as writer:
+                lat, wall, errors, points = asyncio.run(
+                    _load(port, run_id, args.clients, args.requests, args.max_seconds)
+                )
             delays = _sse_delays(base, url, run_id, args.sse_samples)
         finally:
             server.terminate()
@@ -237,11 +272,13 @@ def main(argv: list[str] | None = None) -> int:
         "errors": errors,
         "clients": args.clients,
         "metric_points_per_read": points,
+        "writes_during_load": writer.writes,
         "mix": "GET /api/runs?limit=50 | GET /api/runs/{id}/metrics, alternating",
     }
     print(
         f"{len(lat)} requests in {wall:.1f} s by {args.clients} clients; "
-        f"{points} metric points per read; {len(delays)} SSE samples",
+        f"{points} metric points per read; {writer.writes} training updates written meanwhile; "
+        f"{len(delays)} SSE samples",
         file=sys.stderr,
     )
     print(json.dumps(result))

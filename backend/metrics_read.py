@@ -1,128 +1,201 @@
 """Reading a run's metric series fast: the hot path of every dashboard poll.
 
-Metric points are append-only (a replayed step is ignored, never updated), so the series
-after step k is identified by how many points there are and the newest step. A request
-first asks the database for that pair (one index range count, well under a millisecond),
-then serves the encoded answer from a small cache when the pair is unchanged, and answers
-`304 Not Modified` to a client that already holds it (ETag).
+A request looks up the run and its metric revision (`db.revisions`) in one primary-key
+read, then serves the encoded answer from the response cache while that revision is
+unchanged, and answers `304 Not Modified` to a client that already holds it (ETag).
+
+Metric points are append-only (a replayed step is ignored, never updated), so when a
+training adds an update the cached answer is extended, not rebuilt: the new points are read
+and appended to each series' encoded numbers, which costs a fraction of a millisecond where
+encoding 10 k points again costs ~15 ms of the interpreter's time (measured), time in which
+every other request waits. The extension is taken only when it is provably complete: the
+revision counts every inserted, changed or deleted point of the run, so if it grew by
+exactly the number of new points found after the old answer's last step, nothing else
+changed. Otherwise (or for a `names` filter, whose revision also counts other names) the
+answer is encoded afresh.
 """
 
 from __future__ import annotations
 
 import json
 import math
-import threading
-from collections import OrderedDict
+from dataclasses import dataclass
 from typing import Any
 
-from sqlalchemy import func, select
+from sqlalchemy import select
 from sqlalchemy.orm import Session
 
-from db.models import MetricPoint
+from backend.response_cache import VersionedCache
+from db import revisions
+from db.engine import Database
+from db.models import MetricPoint, Run
 
-Key = tuple[int, int, tuple[str, ...], int]
-
-
-class MetricsCache:
-    def __init__(self, max_entries: int = 64, max_bytes: int = 64 * 1024 * 1024) -> None:
-        self.max_entries = max_entries
-        self.max_bytes = max_bytes
-        self._items: OrderedDict[Key, tuple[tuple[int, int], bytes]] = OrderedDict()
-        self._bytes = 0
-        self._lock = threading.Lock()
-
-    def get(self, key: Key, version: tuple[int, int]) -> bytes | None:
-        with self._lock:
-            hit = self._items.get(key)
-            if hit is None or hit[0] != version:
-                return None
-            self._items.move_to_end(key)
-            return hit[1]
-
-    def put(self, key: Key, version: tuple[int, int], body: bytes) -> None:
-        if len(body) > self.max_bytes // 4:
-            return
-        with self._lock:
-            old = self._items.pop(key, None)
-            if old is not None:
-                self._bytes -= len(old[1])
-            self._items[key] = (version, body)
-            self._bytes += len(body)
-            while len(self._items) > self.max_entries or self._bytes > self.max_bytes:
-                _, (_, dropped) = self._items.popitem(last=False)
-                self._bytes -= len(dropped)
+Key = tuple[int, int, tuple[str, ...], int]  # run id, since step, names, limit
+Row = tuple[str, int, float | None]
 
 
-def _filter(run_id: int, since_step: int, names: tuple[str, ...]) -> list[Any]:
-    cond = [MetricPoint.run_id == run_id, MetricPoint.step > since_step]
-    if names:
-        cond.append(MetricPoint.name.in_(names))
-    return cond
+@dataclass(frozen=True)
+class Series:
+    """One answer: its body, and what extending it needs."""
+
+    version: int | None
+    body: bytes
+    count: int  # points in it
+    last_step: int | None
+    at_last: frozenset[str]  # names with a point at last_step
+    encoded: dict[str, tuple[str, str]]  # name -> (steps, values), comma-separated JSON
 
 
-def version(
-    session: Session, run_id: int, since_step: int, names: tuple[str, ...]
-) -> tuple[int, int]:
-    row = session.execute(
-        select(func.count(), func.max(MetricPoint.step)).where(*_filter(run_id, since_step, names))
-    ).one()
-    return int(row[0]), int(row[1] if row[1] is not None else -1)
+def run_revision(db: Database, run_id: int) -> tuple[bool, int | None]:
+    """(the run exists, the revision of its metric points; None where none are kept)."""
+    if not db.has_lookup:
+        with db.read() as session:
+            return session.get(Run, run_id) is not None, None
+    row = db.lookup(
+        "SELECT coalesce(v.rev, 0) FROM runs r LEFT JOIN revisions v ON v.name = ? WHERE r.id = ?",
+        (revisions.metrics(run_id), run_id),
+    )
+    return (row is not None), (int(row[0]) if row is not None else None)
 
 
-def _rows(session: Session, key: Key) -> list[tuple[str, int, float]]:
+def _rows(session: Session, key: Key, from_step: int | None = None) -> list[Row]:
+    """Points of `key` in (step, name) order, at most its limit; with `from_step`, those at
+    or after that step (at most one more than the limit: enough to see there are too many)."""
     run_id, since_step, names, limit = key
+    if from_step is not None:
+        limit += 1
     conn = session.connection()
     if conn.dialect.name == "sqlite" and not names:
         # The sqlite3 cursor directly: SQLAlchemy's row objects cost 3x the query here.
+        if from_step is None:
+            sql = "SELECT name, step, value FROM metrics WHERE run_id = ? AND step > ?"
+            params: tuple[int, ...] = (run_id, since_step)
+        else:
+            sql = "SELECT name, step, value FROM metrics WHERE run_id = ? AND step >= ?"
+            params = (run_id, from_step)
         cur = conn.connection.driver_connection.execute(  # type: ignore[union-attr]
-            "SELECT name, step, value FROM metrics WHERE run_id = ? AND step > ?"
-            " ORDER BY step, name LIMIT ?",
-            (run_id, since_step, limit),
+            sql + " ORDER BY step, name LIMIT ?", (*params, limit)
         )
         return cur.fetchall()
+    cond: list[Any] = [MetricPoint.run_id == run_id]
+    cond.append(
+        MetricPoint.step > since_step if from_step is None else MetricPoint.step >= from_step
+    )
+    if names:
+        cond.append(MetricPoint.name.in_(names))
     q = (
         select(MetricPoint.name, MetricPoint.step, MetricPoint.value)
-        .where(*_filter(run_id, since_step, names))
+        .where(*cond)
         .order_by(MetricPoint.step, MetricPoint.name)
         .limit(limit)
     )
     return [tuple(r) for r in session.execute(q)]  # type: ignore[misc]
 
 
-def encode(session: Session, key: Key) -> bytes:
-    run_id, since_step, _, _ = key
+def _numbers(values: list[Any]) -> str:
+    """Comma-separated JSON numbers; NaN and infinities (not JSON) become null."""
+    text = json.dumps(values, separators=(",", ":"))[1:-1]
+    if "N" in text or "I" in text:  # NaN, Infinity: finite numbers never spell these
+        text = ",".join(json.dumps(v) if v is None or math.isfinite(v) else "null" for v in values)
+    return text
+
+
+def _group(rows: list[Row]) -> dict[str, tuple[list[int], list[float | None]]]:
     series: dict[str, tuple[list[int], list[float | None]]] = {}
-    last: int | None = None
-    for name, step, value in _rows(session, key):
+    for name, step, value in rows:
         s = series.get(name)
         if s is None:
             s = series[name] = ([], [])
         s[0].append(step)
-        s[1].append(value if math.isfinite(value) else None)
-        last = step
-    body = {
-        "run_id": run_id,
-        "since_step": since_step,
-        "last_step": last,
-        "series": {k: {"step": a, "value": b} for k, (a, b) in series.items()},
+        s[1].append(value)
+    return series
+
+
+def _finish(
+    key: Key,
+    version: int | None,
+    count: int,
+    last: int | None,
+    encoded: dict[str, tuple[str, str]],
+    at_last: frozenset[str],
+) -> Series:
+    run_id, since_step, _, _ = key
+    parts = [
+        f'{json.dumps(name)}:{{"step":[{steps}],"value":[{values}]}}'
+        for name, (steps, values) in encoded.items()
+    ]
+    body = (
+        f'{{"run_id":{run_id},"since_step":{since_step},"last_step":{json.dumps(last)},'
+        f'"series":{{{",".join(parts)}}}}}'
+    ).encode()
+    return Series(version, body, count, last, at_last, encoded)
+
+
+def _full(session: Session, key: Key, version: int | None) -> Series:
+    rows = _rows(session, key)
+    encoded = {
+        name: (",".join(map(str, steps)), _numbers(values))
+        for name, (steps, values) in _group(rows).items()
     }
-    return json.dumps(body, separators=(",", ":")).encode()
+    last = rows[-1][1] if rows else None
+    at_last = frozenset(r[0] for r in rows if r[1] == last)
+    return _finish(key, version, len(rows), last, encoded, at_last)
 
 
-async def read(session: Session, cache: MetricsCache, key: Key) -> tuple[bytes, str]:
-    """(JSON body, ETag) of the series for `key`.
+def _extended(session: Session, key: Key, old: Series, version: int) -> Series | None:
+    """`old` with the points added since, or None when that would not be the whole change."""
+    if old.version is None or old.last_step is None or key[2]:
+        return None
+    new = [
+        r
+        for r in _rows(session, key, old.last_step)
+        if not (r[1] == old.last_step and r[0] in old.at_last)
+    ]
+    if version - old.version != len(new) or old.count + len(new) > key[3]:
+        return None
+    if not new:
+        return Series(version, old.body, old.count, old.last_step, old.at_last, old.encoded)
+    encoded = dict(old.encoded)
+    for name, (steps, values) in _group(new).items():
+        st, va = ",".join(map(str, steps)), _numbers(values)
+        was = encoded.get(name)
+        encoded[name] = (st, va) if was is None else (f"{was[0]},{st}", f"{was[1]},{va}")
+    last = new[-1][1]
+    at_last = frozenset(r[0] for r in new if r[1] == last)
+    if last == old.last_step:
+        at_last |= old.at_last
+    return _finish(key, version, old.count + len(new), last, encoded, at_last)
 
-    Runs on the event loop: the version check and a cache hit take well under a
-    millisecond and never wait on a lock (WAL readers do not), and skipping the thread-pool
-    trip is what lets one process serve a dashboard poll storm. Encoding a changed series
-    can take longer, so that part goes to a worker thread.
+
+def build(db: Database, key: Key, old: Series | None = None) -> Series:
+    """The answer for `key`, extending `old` when that is exact; in one read snapshot."""
+    with db.read() as session:
+        version = revisions.in_session(session, revisions.metrics(key[0]))
+        if old is not None and version is not None:
+            extended = _extended(session, key, old, version)
+            if extended is not None:
+                return extended
+        return _full(session, key, version)
+
+
+async def read(
+    db: Database, cache: VersionedCache[Series], key: Key
+) -> tuple[bytes, str | None] | None:
+    """(JSON body, ETag or None) of the series for `key`; None when the run is unknown.
+
+    On the event loop, with no session: the revision lookup and a cache hit take
+    microseconds and never wait on a lock (WAL readers do not), and skipping the thread-pool
+    trip and the session is what lets one process serve a dashboard poll storm. Building an
+    answer can take milliseconds, so that part goes to a worker thread.
     """
     from fastapi.concurrency import run_in_threadpool
 
-    ver = version(session, key[0], key[1], key[2])
-    etag = f'"m{key[0]}-{ver[0]}-{ver[1]}-{abs(hash(key)) % 10**8}"'
-    body = cache.get(key, ver)
-    if body is None:
-        body = await run_in_threadpool(encode, session, key)
-        cache.put(key, ver, body)
-    return body, etag
+    exists, version = run_revision(db, key[0])
+    if not exists:
+        return None
+
+    async def make(old: Series | None) -> Series:
+        return await run_in_threadpool(build, db, key, old)
+
+    entry = await cache.get(("metrics", key), version, make)
+    return entry.body, cache.etag("m", entry, key)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import gc
 import socket
 import threading
 import time
@@ -27,6 +28,15 @@ class Server(uvicorn.Server):
             **kw,
         )
         super().__init__(config)
+
+    async def startup(self, sockets: Any = None) -> None:
+        await super().startup(sockets=sockets)
+        # Everything loaded so far (the app, SQLAlchemy, pydantic, numpy) lives as long as
+        # the process. Left to the collector, each full collection walks all of it: 50-110
+        # ms pauses (measured) that every request in flight waits out, the whole p99 of
+        # `python -m backend.bench`. Frozen, a full collection sees only new objects.
+        gc.collect()
+        gc.freeze()
 
     def handle_exit(self, sig: int, frame: Any) -> None:
         self.app.state.stopping.set()

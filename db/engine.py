@@ -7,7 +7,10 @@ the database, so copying the data folder copies everything.
 
 from __future__ import annotations
 
+import contextlib
 import os
+import sqlite3
+import threading
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -107,6 +110,13 @@ class Database:
         self.write_engine = writer(self.engine)
         self._read = sessionmaker(self.engine, expire_on_commit=False)
         self._write = sessionmaker(self.write_engine, expire_on_commit=False)
+        parsed = make_url(self.url)
+        self._lookup_path: str | None = None
+        if parsed.get_backend_name() == "sqlite" and parsed.database not in (None, "", ":memory:"):
+            self._lookup_path = str(Path(parsed.database).expanduser())
+        self._lookup_local = threading.local()
+        self._lookup_conns: list[sqlite3.Connection] = []
+        self._lookup_lock = threading.Lock()
 
     @property
     def data_dir(self) -> Path:
@@ -127,5 +137,38 @@ class Database:
         with self._write() as session, session.begin():
             yield session
 
+    @property
+    def has_lookup(self) -> bool:
+        """Whether `lookup` works: an SQLite file (not another database, not in memory)."""
+        return self._lookup_path is not None
+
+    def lookup(self, sql: str, params: tuple[Any, ...] = ()) -> tuple[Any, ...] | None:
+        """The first row of one small read on this thread's own read-only SQLite connection.
+
+        For the hot reads of the API (a revision check before a cached answer): a session
+        costs ~100 µs to open, begin, roll back and close around a lookup that takes 2 µs.
+        One statement is one snapshot, so use it only for a read that stands alone.
+        """
+        if self._lookup_path is None:
+            raise RuntimeError("lookup needs an SQLite file database; check has_lookup first")
+        conn: sqlite3.Connection | None = getattr(self._lookup_local, "conn", None)
+        if conn is None:
+            conn = sqlite3.connect(
+                self._lookup_path, isolation_level=None, check_same_thread=True, timeout=30
+            )
+            conn.execute("PRAGMA query_only=ON")
+            self._lookup_local.conn = conn
+            with self._lookup_lock:
+                self._lookup_conns.append(conn)
+        row: tuple[Any, ...] | None = conn.execute(sql, params).fetchone()
+        return row
+
     def dispose(self) -> None:
+        with self._lookup_lock:
+            conns, self._lookup_conns = self._lookup_conns, []
+        for conn in conns:
+            # One made in another thread refuses; it closes when it is freed.
+            with contextlib.suppress(sqlite3.ProgrammingError):
+                conn.close()
+        self._lookup_local = threading.local()
         self.engine.dispose()

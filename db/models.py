@@ -262,3 +262,17 @@ class Event(Base):
     run_id: Mapped[int | None] = mapped_column(Integer)
     data: Mapped[dict[str, Any]] = mapped_column(default=dict)
     created_at: Mapped[datetime] = mapped_column(default=utcnow)
+
+
+class Revision(Base):
+    """A counter that grows with every change to what it names ("runs", "metrics:<run id>").
+
+    Kept by SQLite triggers (migration 0003, `db/revisions.py`), so every writer bumps it,
+    whatever process or code path it is; readers compare it to decide whether an answer they
+    built before is still current. Rows are never deleted: a counter never goes back.
+    """
+
+    __tablename__ = "revisions"
+
+    name: Mapped[str] = mapped_column(String(64), primary_key=True)
+    rev: Mapped[int] = mapped_column(Integer, default=0)

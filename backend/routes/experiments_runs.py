@@ -7,10 +7,11 @@ from fastapi import APIRouter, Query, Request
 from fastapi.responses import FileResponse, Response
 from sqlalchemy import func, select
 
-from backend import metrics_read
+from backend import metrics_read, runs_read
 from backend.crud import create_experiment, create_job, create_run
 from backend.deps import SessionDep, TxDep
 from backend.errors import not_found
+from backend.response_cache import VersionedCache
 from backend.schemas import (
     MAX_ID,
     CheckpointOut,
@@ -80,7 +81,7 @@ def new_run(session: TxDep, experiment_id: PathId, body: RunIn) -> RunCreated:
 
 @router.get("/runs", response_model=Page[RunOut])
 async def list_runs(
-    session: SessionDep,
+    request: Request,
     experiment_id: Annotated[int | None, Query(ge=1, le=MAX_ID)] = None,
     status: Literal["queued", "running", "succeeded", "failed", "cancelled"] | None = None,
     name: Annotated[str | None, Query(max_length=128, description="substring")] = None,
@@ -90,35 +91,24 @@ async def list_runs(
 ) -> Response:
     """Runs, filtered, sorted and paginated.
 
-    Async with the query inline: the dashboard's hot read. A page is at most 1000 rows of
-    an indexed SQLite read (a few ms at worst, no lock waits in WAL mode), cheaper than the
-    thread-pool trip a sync route pays on every call.
+    Sends an ETag; with `If-None-Match` an unchanged page answers 304 and no body.
     """
-    q = select(Run)
-    if experiment_id is not None:
-        q = q.where(Run.experiment_id == experiment_id)
-    if status is not None:
-        q = q.where(Run.status == status)
-    if name:
-        q = q.where(Run.name.contains(name, autoescape=True))
-    col = getattr(Run, sort.lstrip("-"))
-    order = col.desc() if sort.startswith("-") else col.asc()
-    total = session.scalar(select(func.count()).select_from(q.subquery())) or 0
-    # Plain rows and a pre-encoded body: ORM objects and FastAPI's second validation of
-    # the returned model cost more than the query on this path.
-    rows = session.execute(
-        q.with_only_columns(*Run.__table__.columns)
-        .order_by(order, Run.id.desc())
-        .limit(limit)
-        .offset(offset)
-    ).all()
-    page = Page[RunOut](
-        items=[RunOut.model_validate(r._mapping) for r in rows],
-        total=total,
-        limit=limit,
-        offset=offset,
-    )
-    return Response(page.model_dump_json(), media_type="application/json")
+    rq = runs_read.RunQuery(experiment_id, status, name, sort, limit, offset)
+    body, etag = await runs_read.read(request.app.state.db, _cache(request), rq)
+    return _cached_answer(request, body, etag)
+
+
+def _cache(request: Request) -> VersionedCache:
+    return request.app.state.response_cache
+
+
+def _cached_answer(request: Request, body: bytes, etag: str | None) -> Response:
+    if etag is None:
+        return Response(body, media_type="application/json")
+    headers = {"ETag": etag, "Cache-Control": "no-cache"}
+    if request.headers.get("if-none-match") == etag:
+        return Response(status_code=304, headers=headers)
+    return Response(body, media_type="application/json", headers=headers)
 
 
 @router.get("/runs/{run_id}", response_model=RunOut)
@@ -129,7 +119,6 @@ def get_run(session: SessionDep, run_id: PathId) -> RunOut:
 @router.get("/runs/{run_id}/metrics", response_model=RunMetrics)
 async def run_metrics(
     request: Request,
-    session: SessionDep,
     run_id: PathId,
     since_step: Annotated[int, Query(ge=-1, le=MAX_ID, description="steps after this one")] = -1,
     names: Annotated[str | None, Query(max_length=2000, description="comma-separated")] = None,
@@ -140,15 +129,12 @@ async def run_metrics(
 
     Sends an ETag; with `If-None-Match` an unchanged series answers 304 and no body.
     """
-    if session.get(Run, run_id) is None:
-        raise not_found("run", run_id)
     wanted = tuple(sorted({n.strip() for n in (names or "").split(",") if n.strip()}))
     key = (run_id, since_step, wanted, limit)
-    body, etag = await metrics_read.read(session, request.app.state.metrics_cache, key)
-    headers = {"ETag": etag, "Cache-Control": "no-cache"}
-    if request.headers.get("if-none-match") == etag:
-        return Response(status_code=304, headers=headers)
-    return Response(body, media_type="application/json", headers=headers)
+    found = await metrics_read.read(request.app.state.db, _cache(request), key)
+    if found is None:
+        raise not_found("run", run_id)
+    return _cached_answer(request, *found)
 
 
 @router.get("/runs/{run_id}/checkpoints", response_model=list[CheckpointOut])

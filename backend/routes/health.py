@@ -21,8 +21,11 @@ VERSION = _version()
 
 
 @router.get("/health", response_model=Health)
-def health(request: Request) -> Health:
-    """Liveness and the schema revision; needs no token."""
+async def health(request: Request) -> Health:
+    """Liveness and the schema revision; needs no token.
+
+    Async: monitors poll it, and a one-row read costs less than a thread-pool trip.
+    """
     with request.app.state.db.read() as s:
         revision = s.scalar(text("SELECT version_num FROM alembic_version"))
     return Health(status="ok", schema_revision=revision, version=VERSION)

@@ -4,7 +4,7 @@ from alembic.autogenerate import compare_metadata
 from alembic.runtime.migration import MigrationContext
 from sqlalchemy import text
 
-from db import open_database
+from db import open_database, revisions
 from db.engine import make_engine
 from db.migrate import current_revision, head_revision, upgrade
 from db.models import Base
@@ -17,6 +17,9 @@ def test_head_schema_matches_models(db_url: str) -> None:
         with database.engine.connect() as conn:
             mc = MigrationContext.configure(conn, opts={"compare_type": True})
             assert compare_metadata(mc, Base.metadata) == []
+            # Not part of the models, so compare_metadata cannot see them.
+            triggers = conn.execute(text("SELECT name FROM sqlite_master WHERE type = 'trigger'"))
+            assert set(revisions.TRIGGER_NAMES) <= set(triggers.scalars())
     finally:
         database.dispose()
 
@@ -66,6 +69,8 @@ def test_upgrade_from_first_schema_keeps_data(db_url: str) -> None:
         assert c.execute(text("SELECT job_id, seed FROM runs")).all() == [(1, 3)]
         assert c.execute(text("SELECT count(*) FROM metrics")).scalar() == 2
         assert c.execute(text("PRAGMA integrity_check")).scalar() == "ok"
+        triggers = c.execute(text("SELECT name FROM sqlite_master WHERE type = 'trigger'"))
+        assert set(revisions.TRIGGER_NAMES) <= set(triggers.scalars())
     engine.dispose()
     # And the upgraded database works through the models.
     database = open_database(db_url)

@@ -15,33 +15,10 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
-from sqlalchemy.dialects.sqlite import insert as sqlite_insert
 from sqlalchemy.orm import Session
 
-from db import queue
+from db import metrics, queue
 from db.engine import Database
-from db.models import Event, MetricPoint, Run
-
-
-def _insert_new(session: Session, rows: list[dict[str, Any]]) -> int:
-    """Insert metric points, skipping (run, step, name) keys already stored."""
-    dialect = session.get_bind().dialect.name
-    if dialect in ("sqlite", "postgresql"):
-        if dialect == "sqlite":
-            stmt = sqlite_insert(MetricPoint).values(rows).on_conflict_do_nothing()
-        else:
-            from sqlalchemy.dialects.postgresql import insert as pg_insert
-
-            stmt = pg_insert(MetricPoint).values(rows).on_conflict_do_nothing()
-        return int(session.execute(stmt).rowcount or 0)  # type: ignore[attr-defined]
-    # Any other database: look first (we hold the job, so no one else writes this run).
-    n = 0
-    for row in rows:
-        if session.get(MetricPoint, (row["run_id"], row["step"], row["name"])) is None:
-            session.add(MetricPoint(**row))
-            n += 1
-    session.flush()
-    return n
 
 
 class JobLost(Exception):
@@ -146,27 +123,8 @@ class JobContext:
         """Store one update's scalars; a step seen before (a resumed run) is ignored."""
         if self.run_id is None:
             raise ValueError("this job has no run to record metrics for")
-        rows = [
-            {"run_id": self.run_id, "step": int(step), "name": k, "value": float(v)}
-            for k, v in values.items()
-        ]
         with self.transaction() as s:
-            if not rows:
-                return 0
-            n = _insert_new(s, rows)
-            if n:
-                run = s.get(Run, self.run_id)
-                if run is not None and step > run.last_step:
-                    run.last_step = int(step)
-                s.add(
-                    Event(
-                        topic="metrics",
-                        run_id=self.run_id,
-                        job_id=self.job_id,
-                        data={"run_id": self.run_id, "step": int(step), "values": values},
-                    )
-                )
-            return n
+            return metrics.record(s, self.run_id, step, values, job_id=self.job_id)
 
     # -- heartbeat ------------------------------------------------------------------------
 
