@@ -10,14 +10,18 @@ cached answers change all through the measurement. Then the SSE delay: metric po
 written the way a worker writes them, and the time until a subscribed client receives each
 one is measured.
 
+A baseline follows (unless `--no-baseline`): the same server and load with the response
+cache off, so every request reads and encodes its answer; `rps_vs_baseline` is the ratio.
+
 The last line printed is one JSON object: rps, p50_ms, p99_ms, sse_delay_s (the worst of
-the samples), plus details.
+the samples), the baseline's figures and details.
 """
 
 from __future__ import annotations
 
 import argparse
 import asyncio
+import gc
 import json
 import multiprocessing as mp
 import os
@@ -26,6 +30,7 @@ import sys
 import tempfile
 import threading
 import time
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -33,12 +38,15 @@ TOKEN = "bench-token-0123456789abcdef"
 HOST = "127.0.0.1"  # loopback only, always
 
 
-def _serve(url: str, port: int, ready: Any) -> None:
+def _serve(url: str, port: int, ready: Any, cache_entries: int = 256) -> None:
     from backend.app import create_app
     from backend.server import Server
     from backend.settings import Settings
 
-    app = create_app(Settings(db_url=url, admin_token=TOKEN, sse_poll_s=0.1))
+    settings = Settings(
+        db_url=url, admin_token=TOKEN, sse_poll_s=0.1, response_cache_entries=cache_entries
+    )
+    app = create_app(settings)
     server = Server(app, host=HOST, port=port, log_level="error")
     parent = os.getppid()
 
@@ -110,37 +118,50 @@ class _Conn:
             self.writer.close()
 
 
+def _write_loop(
+    url: str, run_id: int, names: int, period_s: float, first_step: int, stop: Any, count: Any
+) -> None:
+    from db import metrics, open_database
+
+    db = open_database(url, migrate=False)
+    step = first_step
+    while not stop.wait(period_s):
+        step += 512
+        with db.write() as s:
+            values = {f"metric/{j}": step * 1e-6 + j for j in range(names)}
+            metrics.record(s, run_id, step, values)
+        count.value += 1
+    db.dispose()
+
+
 class _Writer:
-    """A training's metric writes, in a thread, every `period_s` until stopped."""
+    """A training's metric writes every `period_s` until stopped, from a process of its own
+    as a worker's are (in this one, its GIL time would stall the load and inflate latency)."""
 
-    def __init__(self, url: str, run_id: int, names: int, period_s: float) -> None:
-        self.url, self.run_id, self.names, self.period_s = url, run_id, names, period_s
-        self.writes = 0
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._loop, name="bench-writer", daemon=True)
+    def __init__(self, url: str, run_id: int, names: int, period_s: float, first_step: int):
+        ctx = mp.get_context("spawn")
+        self.period_s = period_s
+        self._stop = ctx.Event()
+        self._count = ctx.Value("i", 0)
+        self._proc = ctx.Process(
+            target=_write_loop,
+            args=(url, run_id, names, period_s, first_step, self._stop, self._count),
+            daemon=True,
+        )
 
-    def _loop(self) -> None:
-        from db import metrics, open_database
-
-        db = open_database(self.url, migrate=False)
-        step = 10**8
-        while not self._stop.wait(self.period_s):
-            step += 512
-            with db.write() as s:
-                values = {f"metric/{j}": step * 1e-6 + j for j in range(self.names)}
-                metrics.record(s, self.run_id, step, values)
-            self.writes += 1
-        db.dispose()
+    @property
+    def writes(self) -> int:
+        return int(self._count.value)
 
     def __enter__(self) -> _Writer:
         if self.period_s > 0:
-            self._thread.start()
+            self._proc.start()
         return self
 
     def __exit__(self, *exc: object) -> None:
         self._stop.set()
-        if self._thread.is_alive():
-            self._thread.join(10)
+        if self._proc.is_alive() or self._proc.pid is not None:
+            self._proc.join(30)
 
 
 async def _load(
@@ -161,10 +182,18 @@ async def _load(
     points = sum(len(v["step"]) for v in data["series"].values())
     warm.close()
 
+    # Every client connects and makes one untimed request first, then all start together:
+    # 50 connections opened at once are a start-up cost, not the steady latency measured.
+    conns = [_Conn(port) for _ in range(clients)]
+    for conn in conns:
+        await conn.get("/api/health")
+    start = asyncio.Event()
+
     async def one_client(k: int) -> None:
         nonlocal remaining, errors
-        conn = _Conn(port)
+        conn = conns[k]
         i = k
+        await start.wait()
         try:
             while remaining > 0 and time.perf_counter() < deadline:
                 remaining -= 1
@@ -176,9 +205,22 @@ async def _load(
         finally:
             conn.close()
 
+    tasks = [asyncio.ensure_future(one_client(k)) for k in range(clients)]
+    await asyncio.sleep(0)
     t0 = time.perf_counter()
-    await asyncio.gather(*(one_client(k) for k in range(clients)))
+    start.set()
+    await asyncio.gather(*tasks)
     return latencies, time.perf_counter() - t0, errors, points
+
+
+def _run_loop(coro: Any) -> Any:
+    """The load on uvloop when it is installed (it is with the service's dependencies): the
+    load generator shares the machine with the server, so the less it costs the better."""
+    try:
+        import uvloop
+    except ImportError:
+        return asyncio.run(coro)
+    return uvloop.run(coro)
 
 
 def _sse_delays(base: str, url: str, run_id: int, samples: int) -> list[float]:
@@ -221,10 +263,57 @@ def _sse_delays(base: str, url: str, run_id: int, samples: int) -> list[float]:
     return delays
 
 
+@dataclass
+class _Phase:
+    latencies_ms: list[float]
+    wall_s: float
+    errors: int
+    points: int
+    writes: int
+    sse_delays: list[float]
+
+    @property
+    def rps(self) -> float:
+        return len(self.latencies_ms) / self.wall_s
+
+    def pct(self, q: float) -> float:
+        return _pct(self.latencies_ms, q)
+
+
+def _phase(
+    url: str, run_id: int, args: argparse.Namespace, cache_entries: int, sse: bool, first_step: int
+) -> _Phase:
+    """One server process, the load with the writer beside it, then (if asked) the SSE delay."""
+    from backend.server import free_port
+
+    port = free_port(HOST)
+    ctx = mp.get_context("spawn")
+    ready = ctx.Event()
+    server = ctx.Process(target=_serve, args=(url, port, ready, cache_entries), daemon=True)
+    server.start()
+    try:
+        base = f"http://{HOST}:{port}"
+        _wait_up(base, ready)
+        writer = _Writer(url, run_id, args.metric_names, args.write_every_s, first_step)
+        gc.collect()
+        gc.freeze()  # the load generator's own collector pauses are not the server's latency
+        with writer:
+            lat, wall, errors, points = _run_loop(
+                _load(port, run_id, args.clients, args.requests, args.max_seconds)
+            )
+        delays = _sse_delays(base, url, run_id, args.sse_samples) if sse else []
+    finally:
+        server.terminate()
+        server.join(15)
+        if server.is_alive():
+            server.kill()
+    return _Phase(sorted(x * 1000 for x in lat), wall, errors, points, writer.writes, delays)
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m backend.bench", description=__doc__)
     p.add_argument("--clients", type=int, default=50)
-    p.add_argument("--requests", type=int, default=3000)
+    p.add_argument("--requests", type=int, default=20000)
     p.add_argument("--max-seconds", type=float, default=60.0)
     p.add_argument("--runs", type=int, default=200)
     p.add_argument("--metric-steps", type=int, default=1000)
@@ -236,52 +325,57 @@ def main(argv: list[str] | None = None) -> int:
         default=0.25,
         help="a training update written this often during the load (0: none)",
     )
+    p.add_argument("--baseline-requests", type=int, default=500)
+    p.add_argument(
+        "--no-baseline",
+        action="store_true",
+        help="skip the baseline: the same server and load with the response cache off",
+    )
     args = p.parse_args(argv)
-
-    from backend.server import free_port
 
     with tempfile.TemporaryDirectory(prefix="drivelab-bench-") as tmp:
         url = f"sqlite:///{Path(tmp) / 'bench.db'}"
         run_id = _populate(url, args.runs, args.metric_steps, args.metric_names)
-        port = free_port(HOST)
-        ctx = mp.get_context("spawn")
-        ready = ctx.Event()
-        server = ctx.Process(target=_serve, args=(url, port, ready), daemon=True)
-        server.start()
-        try:
-            base = f"http://{HOST}:{port}"
-            _wait_up(base, ready)
-            with _Writer(url, run_id, args.metric_names, args.write_every_s) as writer:
-                lat, wall, errors, points = asyncio.run(
-                    _load(port, run_id, args.clients, args.requests, args.max_seconds)
-                )
-            delays = _sse_delays(base, url, run_id, args.sse_samples)
-        finally:
-            server.terminate()
-            server.join(15)
-            if server.is_alive():
-                server.kill()
-    lat_ms = sorted(x * 1000 for x in lat)
-    result = {
-        "rps": round(len(lat) / wall, 1),
-        "p50_ms": round(_pct(lat_ms, 50), 2),
-        "p99_ms": round(_pct(lat_ms, 99), 2),
+        main_ = _phase(url, run_id, args, cache_entries=256, sse=True, first_step=10**8)
+        base = None
+        if not args.no_baseline:
+            args.requests = args.baseline_requests
+            base = _phase(url, run_id, args, cache_entries=0, sse=False, first_step=2 * 10**8)
+    delays = main_.sse_delays
+    result: dict[str, Any] = {
+        "rps": round(main_.rps, 1),
+        "p50_ms": round(main_.pct(50), 2),
+        "p99_ms": round(main_.pct(99), 2),
         "sse_delay_s": round(max(delays), 4) if delays else None,
         "sse_delay_median_s": round(statistics.median(delays), 4) if delays else None,
-        "requests": len(lat),
-        "errors": errors,
+        "requests": len(main_.latencies_ms),
+        "errors": main_.errors,
         "clients": args.clients,
-        "metric_points_per_read": points,
-        "writes_during_load": writer.writes,
+        "metric_points_per_read": main_.points,
+        "writes_during_load": main_.writes,
         "mix": "GET /api/runs?limit=50 | GET /api/runs/{id}/metrics, alternating",
     }
     print(
-        f"{len(lat)} requests in {wall:.1f} s by {args.clients} clients; "
-        f"{points} metric points per read; {writer.writes} training updates written meanwhile; "
-        f"{len(delays)} SSE samples",
+        f"{len(main_.latencies_ms)} requests in {main_.wall_s:.1f} s by {args.clients} clients; "
+        f"{main_.points} metric points per read; {main_.writes} training updates written "
+        f"meanwhile; {len(delays)} SSE samples",
         file=sys.stderr,
     )
+    if base is not None:
+        result |= {
+            "baseline_rps": round(base.rps, 1),
+            "baseline_p50_ms": round(base.pct(50), 2),
+            "baseline_p99_ms": round(base.pct(99), 2),
+            "rps_vs_baseline": round(main_.rps / base.rps, 2),
+            "baseline": "the same server and load with the response cache off",
+        }
+        print(
+            f"baseline (response cache off): {base.rps:.0f} rps, p50 {base.pct(50):.0f} ms, "
+            f"p99 {base.pct(99):.0f} ms; with the cache {main_.rps / base.rps:.1f}x the rps",
+            file=sys.stderr,
+        )
     print(json.dumps(result))
+    errors = main_.errors + (base.errors if base is not None else 0)
     return 0 if errors == 0 and delays else 1
 
 

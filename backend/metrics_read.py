@@ -167,6 +167,13 @@ def _extended(session: Session, key: Key, old: Series, version: int) -> Series |
     return _finish(key, version, old.count + len(new), last, encoded, at_last)
 
 
+def extend(db: Database, key: Key, old: Series) -> Series | None:
+    """`old` brought up to date by appending, in one read snapshot; None when it cannot be."""
+    with db.read() as session:
+        version = revisions.in_session(session, revisions.metrics(key[0]))
+        return None if version is None else _extended(session, key, old, version)
+
+
 def build(db: Database, key: Key, old: Series | None = None) -> Series:
     """The answer for `key`, extending `old` when that is exact; in one read snapshot."""
     with db.read() as session:
@@ -185,8 +192,8 @@ async def read(
 
     On the event loop, with no session: the revision lookup and a cache hit take
     microseconds and never wait on a lock (WAL readers do not), and skipping the thread-pool
-    trip and the session is what lets one process serve a dashboard poll storm. Building an
-    answer can take milliseconds, so that part goes to a worker thread.
+    trip and the session is what lets one process serve a dashboard poll storm. Encoding a
+    whole answer takes milliseconds, so that part goes to a worker thread.
     """
     from fastapi.concurrency import run_in_threadpool
 
@@ -195,7 +202,14 @@ async def read(
         return None
 
     async def make(old: Series | None) -> Series:
-        return await run_in_threadpool(build, db, key, old)
+        # Appending a training update reads a few rows: on the loop, at once. In a thread it
+        # would wait for the interpreter lock at each of its database calls while the loop
+        # serves the requests that wait for it (measured: 15 ms instead of 0.3 ms).
+        if old is not None:
+            extended = extend(db, key, old)
+            if extended is not None:
+                return extended
+        return await run_in_threadpool(build, db, key)
 
     entry = await cache.get(("metrics", key), version, make)
     return entry.body, cache.etag("m", entry, key)

@@ -64,9 +64,10 @@ class VersionedCache(Generic[E]):
     ) -> E:
         """The entry of `key` at `version` or newer; `build(old entry or None)` makes it.
 
-        `version` None means the data keeps no change counter: build every time.
+        `version` None means the data keeps no change counter: build every time. So does
+        a cache of `max_entries=0`, which shares nothing (the benchmark's baseline).
         """
-        if version is None:
+        if version is None or self.max_entries == 0:
             self.builds += 1
             return await build(None)
         held = self._items.get(key)

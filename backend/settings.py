@@ -29,3 +29,6 @@ class Settings:
     # Open SSE streams end on their own at shutdown so Ctrl-C is quick.
     sse_keepalive_s: float = 15.0
     migrate: bool = True
+    # Encoded answers of the hot reads kept in memory (`backend/response_cache.py`); 0 keeps
+    # and shares none, so every request reads and encodes (the benchmark's baseline).
+    response_cache_entries: int = 256

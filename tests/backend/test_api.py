@@ -111,6 +111,34 @@ def test_422_names_the_field(client: TestClient) -> None:
     assert client.get("/api/jobs").json()["total"] == 0
 
 
+def test_training_options_are_checked_when_the_run_is_made(client: TestClient) -> None:
+    eid = client.post("/api/experiments", json={"name": "e"}).json()["id"]
+    url = f"/api/experiments/{eid}/runs"
+    for overrides, says in [
+        ({"learning_rate": "fast"}, "learning_rate: Input should be a valid number"),
+        ({"hidden_sizes": [64, "x"]}, "hidden_sizes.1"),
+        ({"batch_size": 500}, "batch_size must be a multiple of minibatch_size"),
+        ({"reward": {"weights": {"fun": 1.0}}}, "unknown reward terms ['fun']"),
+        ({"warp_speed": 9}, "unknown training options ['warp_speed']"),
+        ({"num_envs": 8}, "set ['num_envs'] as fields"),
+    ]:
+        r = client.post(url, json={"name": "r", "config": {"overrides": overrides}})
+        assert r.status_code == 422, overrides
+        detail = r.json()["detail"][0]
+        assert detail["loc"] == ["body", "config", "overrides"] and says in detail["msg"]
+    assert client.get("/api/runs").json()["total"] == 0
+    assert client.get("/api/jobs").json()["total"] == 0
+    # Good options are stored as the learner reads them.
+    ok = {"learning_rate": "1e-4", "hidden_sizes": [64, 64], "reward": {"mode": "deterministic"}}
+    r = client.post(url, json={"name": "r", "config": {"overrides": ok}})
+    assert r.status_code == 201
+    stored = r.json()["run"]["config"]["overrides"]
+    assert stored["learning_rate"] == 1e-4 and stored["hidden_sizes"] == [64, 64]
+    assert (
+        stored["reward"]["mode"] == "deterministic" and "speed_match" in stored["reward"]["weights"]
+    )
+
+
 def test_runs_filter_sort_paginate(client: TestClient) -> None:
     eid = client.post("/api/experiments", json={"name": "e"}).json()["id"]
     for name in ("b", "a", "c"):

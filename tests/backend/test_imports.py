@@ -13,6 +13,9 @@ from backend.app import create_app
 from backend.settings import Settings
 app = create_app(Settings(db_url="sqlite://", admin_token="x" * 20))
 workers.jobs.load_kinds()
+# Checking a run's training options reads the learner's config class, never the learner.
+from workers.jobs.params import RunConfig
+RunConfig.model_validate({"overrides": {"learning_rate": 1e-4, "hidden_sizes": [64, 64]}})
 heavy = sorted(m for m in ("torch", "ray") if m in sys.modules)
 print(",".join(heavy))
 """

@@ -6,9 +6,10 @@ tracks and layouts are checked against `workers.sim` only when it can be importe
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+from pydantic import BaseModel, ConfigDict, Field, ValidationInfo, field_validator
 
 DEFAULT_TRACK = "paper"
 DEFAULT_LAYOUT = "paper17"
@@ -106,8 +107,11 @@ class EvaluateParams(JobParams):
 class RunConfig(JobParams):
     """What a user sets when creating a run; the rest of `TrainConfig` keeps its defaults.
 
-    `overrides` go to the learner's config as they are and are checked by the worker (the
-    API never imports the learner); the named fields are checked here.
+    `overrides` set any other `TrainConfig` field (`{"learning_rate": 1e-4}`, `{"reward":
+    {"weights": {...}}}`). They are checked here, against the learner's own config class
+    and its checks, so that a bad one is refused when the run is created (HTTP 422), not
+    when the training starts: `workers.rl.config` is plain data, importable without torch.
+    Stored as checked, in JSON form (`"3e-4"` becomes `0.0003`).
     """
 
     track: str = Field(DEFAULT_TRACK, max_length=64)
@@ -130,12 +134,62 @@ class RunConfig(JobParams):
     def _layout(cls, v: str) -> str:
         return _check_layout(v)
 
-    @model_validator(mode="after")
-    def _no_shadowing(self) -> RunConfig:
-        clash = set(self.overrides) & (set(type(self).model_fields) - {"overrides"})
+    @field_validator("overrides")
+    @classmethod
+    def _overrides(cls, v: dict[str, Any], info: ValidationInfo) -> dict[str, Any]:
+        clash = set(v) & (set(cls.model_fields) - {"overrides"})
         if clash:
             raise ValueError(f"set {sorted(clash)} as fields, not in overrides")
-        return self
+        if not v or len(info.data) < len(cls.model_fields) - 1:
+            return v  # nothing to check, or another field is already wrong (reported)
+        return checked_overrides(learner_options(info.data, v, seed=1), v)
+
+    def learner_options(self, seed: int) -> dict[str, Any]:
+        """The keyword arguments of the learner's `TrainConfig` for this run."""
+        return learner_options(self.model_dump(exclude={"overrides"}), self.overrides, seed)
+
+
+def learner_options(fields: dict[str, Any], overrides: dict[str, Any], seed: int) -> dict[str, Any]:
+    data: dict[str, Any] = {
+        "track": fields["track"],
+        "layout": fields["layout"],
+        "layout_seed": fields["layout_seed"],
+        "total_steps": fields["total_steps"],
+        "num_envs": fields["num_envs"],
+        "policy": fields["policy"],
+        "checkpoint_every_updates": fields["checkpoint_every_updates"],
+        "seed": seed,
+        **overrides,
+    }
+    reward = data.pop("reward", {})
+    reward = dict(reward) if isinstance(reward, dict) else reward
+    if isinstance(reward, dict):
+        reward.setdefault("mode", fields["reward_mode"])
+    data["reward"] = reward
+    return data
+
+
+def checked_overrides(options: dict[str, Any], overrides: dict[str, Any]) -> dict[str, Any]:
+    """`overrides` as the learner's config reads them; ValueError naming what is wrong."""
+    from pydantic import TypeAdapter, ValidationError
+
+    from workers.rl.config import TrainConfig
+
+    known = {f.name for f in dataclasses.fields(TrainConfig)}
+    unknown = sorted(set(overrides) - known)
+    if unknown:
+        raise ValueError(f"unknown training options {unknown}; known: {', '.join(sorted(known))}")
+    try:
+        config = TypeAdapter(TrainConfig).validate_python(options)
+    except ValidationError as exc:
+        problems = "; ".join(
+            f"{'.'.join(str(p) for p in e['loc']) or 'together'}: "
+            + e["msg"].removeprefix("Value error, ")
+            for e in exc.errors(include_url=False)
+        )
+        raise ValueError(f"bad training options: {problems}") from None
+    full = config.to_dict()
+    return {k: full[k] for k in overrides}
 
 
 PARAMS: dict[str, type[JobParams]] = {

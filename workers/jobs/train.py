@@ -30,22 +30,7 @@ def train_config(run_config: dict[str, Any], seed: int) -> Any:
     from workers.rl.config import TrainConfig
 
     rc = RunConfig.model_validate(run_config)
-    data: dict[str, Any] = {
-        "track": rc.track,
-        "layout": rc.layout,
-        "layout_seed": rc.layout_seed,
-        "total_steps": rc.total_steps,
-        "num_envs": rc.num_envs,
-        "policy": rc.policy,
-        "checkpoint_every_updates": rc.checkpoint_every_updates,
-        "seed": seed,
-        **rc.overrides,
-    }
-    reward = data.pop("reward", {})
-    reward = dict(reward) if isinstance(reward, dict) else {}
-    reward.setdefault("mode", rc.reward_mode)
-    data["reward"] = reward  # TrainConfig turns the dict into a RewardConfig and checks it
-    return TrainConfig.from_dict(data)
+    return TrainConfig.from_dict(rc.learner_options(seed))
 
 
 def _sha256(path: Path) -> str:
