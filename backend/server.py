@@ -35,8 +35,19 @@ class Server(uvicorn.Server):
         # the process. Left to the collector, each full collection walks all of it: 50-110
         # ms pauses (measured) that every request in flight waits out, the whole p99 of
         # `python -m backend.bench`. Frozen, a full collection sees only new objects.
-        gc.collect()
-        gc.freeze()
+        # Only when the server owns the process: a server in a thread (tests) would freeze
+        # its host's objects, whose cycles would then never be collected.
+        if threading.current_thread() is threading.main_thread():
+            gc.collect()
+            gc.freeze()
+
+    async def shutdown(self, sockets: Any = None) -> None:
+        await super().shutdown(sockets=sockets)
+        # uvicorn raises the signal it handled once more after its shutdown, from inside the
+        # event loop: a Ctrl-C then cancels the lifespan task and logs a traceback, and a
+        # SIGTERM kills the process before `drivelab serve` has stopped its workers. The
+        # shutdown is done here, so the signal has been answered.
+        self._captured_signals.clear()
 
     def handle_exit(self, sig: int, frame: Any) -> None:
         self.app.state.stopping.set()

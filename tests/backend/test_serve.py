@@ -101,6 +101,7 @@ def test_first_start_seeds_and_ctrl_c_leaves_no_job_running(home: Path) -> None:
     finally:
         srv.close()
     assert "admin token" in first_output and "stopped" in first_output
+    assert "Traceback" not in first_output, first_output
     statuses = _db_rows(home, "SELECT kind, status, attempts FROM jobs ORDER BY id")
     assert statuses == [
         ("demos", "queued", 0),
@@ -108,13 +109,15 @@ def test_first_start_seeds_and_ctrl_c_leaves_no_job_running(home: Path) -> None:
         ("train", "queued", 0),
         ("evaluate", "queued", 0),
     ]
-    # A second start does not seed again and does not print the token again.
+    # A second start does not seed again and does not print the token again; SIGTERM (what
+    # a service manager sends) stops it as cleanly as Ctrl-C.
     srv = Serve(home, "--workers", "0")
     try:
         assert srv.client.get("/api/jobs").json()["total"] == 4
-        srv.signal_group(signal.SIGINT)
+        srv.signal_group(signal.SIGTERM)
         assert srv.proc.wait(60) == 0
-        assert "admin token" not in srv.output()
+        out = srv.output()
+        assert "admin token" not in out and "stopped" in out and "Traceback" not in out, out
     finally:
         srv.close()
 
