@@ -12,6 +12,9 @@ one is measured.
 
 A baseline follows (unless `--no-baseline`): the same server and load with the response
 cache off, so every request reads and encodes its answer; `rps_vs_baseline` is the ratio.
+Last, the parts of the hot read timed alone: the revision lookup against the session and
+count that validated answers before, and appending a training update to a cached answer
+against encoding the whole series.
 
 The last line printed is one JSON object: rps, p50_ms, p99_ms, sse_delay_s (the worst of
 the samples), the baseline's figures and details.
@@ -263,6 +266,65 @@ def _sse_delays(base: str, url: str, run_id: int, samples: int) -> list[float]:
     return delays
 
 
+def _median_s(fn: Any, n: int) -> float:
+    times = []
+    for _ in range(n):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times)
+
+
+def _parts(url: str, run_id: int, names: int) -> dict[str, float]:
+    """The pieces of the hot read, each timed alone (medians), against what they replace."""
+    from sqlalchemy import func, select
+
+    from backend import metrics_read
+    from db import metrics, open_database, revisions
+    from db.models import MetricPoint, Run
+
+    db = open_database(url, migrate=False)
+    key: metrics_read.Key = (run_id, -1, (), 100_000)
+
+    def old_validator() -> None:  # what a request paid before the counters: a session + count
+        with db.read() as s:
+            s.get(Run, run_id)
+            s.execute(
+                select(func.count(), func.max(MetricPoint.step)).where(
+                    MetricPoint.run_id == run_id, MetricPoint.step > -1
+                )
+            ).one()
+
+    lookup = _median_s(lambda: metrics_read.run_revision(db, run_id), 2000)
+    counted = _median_s(old_validator, 200)
+    entry = metrics_read.build(db, key)
+    appends, encodes = [], []
+    step = entry.last_step or 0  # after everything the load and the SSE samples wrote
+    for _ in range(20):
+        step += 512
+        with db.write() as s:
+            metrics.record(s, run_id, step, {f"metric/{j}": step * 1e-6 + j for j in range(names)})
+        t0 = time.perf_counter()
+        extended = metrics_read.extend(db, key, entry)
+        appends.append(time.perf_counter() - t0)
+        if extended is None or extended.version != revisions.current(db, revisions.metrics(run_id)):
+            raise RuntimeError("appending a training update did not extend the cached answer")
+        entry = extended
+        t0 = time.perf_counter()
+        metrics_read.build(db, key)
+        encodes.append(time.perf_counter() - t0)
+    db.dispose()
+    append, encode = statistics.median(appends), statistics.median(encodes)
+    return {
+        "revision_lookup_us": round(lookup * 1e6, 1),
+        "count_validator_us": round(counted * 1e6, 1),
+        "lookup_vs_count": round(counted / lookup, 1),
+        "metric_append_ms": round(append * 1e3, 3),
+        "metric_encode_ms": round(encode * 1e3, 2),
+        "append_vs_encode": round(encode / append, 1),
+    }
+
+
 @dataclass
 class _Phase:
     latencies_ms: list[float]
@@ -341,6 +403,7 @@ def main(argv: list[str] | None = None) -> int:
         if not args.no_baseline:
             args.requests = args.baseline_requests
             base = _phase(url, run_id, args, cache_entries=0, sse=False, first_step=2 * 10**8)
+        parts = _parts(url, run_id, args.metric_names)
     delays = main_.sse_delays
     result: dict[str, Any] = {
         "rps": round(main_.rps, 1),
@@ -374,6 +437,14 @@ def main(argv: list[str] | None = None) -> int:
             f"p99 {base.pct(99):.0f} ms; with the cache {main_.rps / base.rps:.1f}x the rps",
             file=sys.stderr,
         )
+    result |= parts
+    print(
+        f"revision lookup {parts['revision_lookup_us']} µs vs the old session + count "
+        f"{parts['count_validator_us']} µs ({parts['lookup_vs_count']}x); appending an update "
+        f"{parts['metric_append_ms']} ms vs encoding the series {parts['metric_encode_ms']} ms "
+        f"({parts['append_vs_encode']}x)",
+        file=sys.stderr,
+    )
     print(json.dumps(result))
     errors = main_.errors + (base.errors if base is not None else 0)
     return 0 if errors == 0 and delays else 1

@@ -45,6 +45,10 @@ class Series:
     at_last: frozenset[str]  # names with a point at last_step
     encoded: dict[str, tuple[str, str]]  # name -> (steps, values), comma-separated JSON
 
+    @property
+    def nbytes(self) -> int:
+        return len(self.body) + sum(len(a) + len(b) for a, b in self.encoded.values())
+
 
 def run_revision(db: Database, run_id: int) -> tuple[bool, int | None]:
     """(the run exists, the revision of its metric points; None where none are kept)."""

@@ -26,6 +26,8 @@ class Entry(Protocol):
     def version(self) -> int | None: ...
     @property
     def body(self) -> bytes: ...
+    @property
+    def nbytes(self) -> int: ...  # memory it holds, body included
 
 
 E = TypeVar("E", bound=Entry)
@@ -37,6 +39,10 @@ class Body:
 
     version: int | None
     body: bytes
+
+    @property
+    def nbytes(self) -> int:
+        return len(self.body)
 
 
 class VersionedCache(Generic[E]):
@@ -96,13 +102,13 @@ class VersionedCache(Generic[E]):
         self._put(key, entry)
 
     def _put(self, key: Hashable, entry: E) -> None:
-        if len(entry.body) > self.max_bytes // 4:
+        if entry.nbytes > self.max_bytes // 4:
             return
         old = self._items.pop(key, None)
         if old is not None:
-            self._bytes -= len(old.body)
+            self._bytes -= old.nbytes
         self._items[key] = entry
-        self._bytes += len(entry.body)
+        self._bytes += entry.nbytes
         while len(self._items) > self.max_entries or self._bytes > self.max_bytes:
             _, dropped = self._items.popitem(last=False)
-            self._bytes -= len(dropped.body)
+            self._bytes -= dropped.nbytes

@@ -11,18 +11,8 @@ from fastapi.testclient import TestClient
 
 from backend import metrics_read
 from db import Database, metrics
-from db.models import Experiment, MetricPoint, Run
-
-
-def _run(db: Database) -> int:
-    with db.write() as s:
-        exp = Experiment(name="e")
-        s.add(exp)
-        s.flush()
-        run = Run(experiment_id=exp.id, name="r", config={}, status="running")
-        s.add(run)
-        s.flush()
-        return run.id
+from db.models import MetricPoint, Run
+from tests.db.fixtures import make_run
 
 
 def _fresh(db: Database, key: metrics_read.Key) -> dict:
@@ -44,7 +34,7 @@ def _counting_full(monkeypatch: pytest.MonkeyPatch) -> list[int]:
 def test_appended_updates_extend_the_answer_exactly(
     db: Database, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    run_id = _run(db)
+    run_id = make_run(db, status="running")
     rng = random.Random(0)
     names = [f"losses/{i}" for i in range(6)]
     key = (run_id, -1, (), 100_000)
@@ -73,7 +63,7 @@ def test_appended_updates_extend_the_answer_exactly(
 def test_anything_but_a_pure_append_reads_afresh(
     db: Database, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    run_id = _run(db)
+    run_id = make_run(db, status="running")
     key = (run_id, -1, (), 100_000)
     with db.write() as s:
         for step in (100, 200, 300):

@@ -24,3 +24,17 @@ def db(db_url: str) -> Iterator[Database]:
     database = open_database(db_url)
     yield database
     database.dispose()
+
+
+def make_run(db: Database, name: str = "r", status: str = "queued") -> int:
+    """An experiment with one run in it, written directly (no training job); its id."""
+    from db.models import Experiment, Run
+
+    with db.write() as s:
+        exp = Experiment(name=f"exp-{name}")
+        s.add(exp)
+        s.flush()
+        run = Run(experiment_id=exp.id, name=name, config={}, status=status)
+        s.add(run)
+        s.flush()
+        return run.id

@@ -5,7 +5,8 @@ from __future__ import annotations
 from sqlalchemy import delete, text, update
 
 from db import Database, metrics, open_database, revisions
-from db.models import Experiment, MetricPoint, Run
+from db.models import MetricPoint, Run
+from tests.db.fixtures import make_run
 
 
 def _rev(db: Database, name: str) -> int:
@@ -14,20 +15,9 @@ def _rev(db: Database, name: str) -> int:
     return value
 
 
-def _run(db: Database) -> int:
-    with db.write() as s:
-        exp = Experiment(name="e")
-        s.add(exp)
-        s.flush()
-        run = Run(experiment_id=exp.id, name="r", config={}, status="queued")
-        s.add(run)
-        s.flush()
-        return run.id
-
-
 def test_every_change_to_runs_bumps_the_runs_revision(db: Database) -> None:
     start = _rev(db, revisions.RUNS)
-    run_id = _run(db)
+    run_id = make_run(db)
     assert _rev(db, revisions.RUNS) == start + 1
     with db.write() as s:
         s.execute(update(Run).where(Run.id == run_id).values(status="running"))
@@ -38,7 +28,7 @@ def test_every_change_to_runs_bumps_the_runs_revision(db: Database) -> None:
 
 
 def test_metric_revision_counts_stored_points_only(db: Database) -> None:
-    run_id = _run(db)
+    run_id = make_run(db)
     name = revisions.metrics(run_id)
     assert _rev(db, name) == 0
     with db.write() as s:
@@ -60,7 +50,7 @@ def test_metric_revision_counts_stored_points_only(db: Database) -> None:
 
 
 def test_a_rolled_back_write_changes_no_revision(db: Database) -> None:
-    run_id = _run(db)
+    run_id = make_run(db)
     before = (_rev(db, revisions.RUNS), _rev(db, revisions.metrics(run_id)))
     try:
         with db.write() as s:
@@ -74,7 +64,7 @@ def test_a_rolled_back_write_changes_no_revision(db: Database) -> None:
 def test_lookup_sees_other_connections_commits_and_cannot_write(db: Database) -> None:
     assert db.has_lookup
     assert db.lookup("SELECT count(*) FROM runs") == (0,)
-    _run(db)
+    make_run(db)
     assert db.lookup("SELECT count(*) FROM runs") == (1,)
     try:
         db.lookup("DELETE FROM runs")
