@@ -62,6 +62,20 @@ def run_revision(db: Database, run_id: int) -> tuple[bool, int | None]:
     return (row is not None), (int(row[0]) if row is not None else None)
 
 
+INLINE_POINTS = 2000  # built on the event loop up to this many points (~3 ms)
+
+
+def _points_after(db: Database, key: Key) -> int:
+    """How many points the answer would hold (an index range count: cheap when few)."""
+    if not db.has_lookup or key[2]:
+        return INLINE_POINTS + 1  # not cheap to know: assume many
+    row = db.lookup(
+        "SELECT count(*) FROM (SELECT 1 FROM metrics WHERE run_id = ? AND step > ? LIMIT ?)",
+        (key[0], key[1], INLINE_POINTS + 1),
+    )
+    return int(row[0]) if row else 0
+
+
 def _rows(session: Session, key: Key, from_step: int | None = None) -> list[Row]:
     """Points of `key` in (step, name) order, at most its limit; with `from_step`, those at
     or after that step (at most one more than the limit: enough to see there are too many)."""
@@ -213,6 +227,10 @@ async def read(
             extended = extend(db, key, old)
             if extended is not None:
                 return extended
+        # A dashboard's poll for the points since its last one reads a handful: on the loop
+        # too. Only a long series goes to a thread.
+        if _points_after(db, key) <= INLINE_POINTS:
+            return build(db, key)
         return await run_in_threadpool(build, db, key)
 
     entry = await cache.get(("metrics", key), version, make)
