@@ -1,7 +1,8 @@
 """Benchmark of the API on loopback: `python -m backend.bench`.
 
-A server process (the real app under uvicorn, on a throwaway database in a temporary
-folder) and this process as the load: `--clients` concurrent HTTP/1.1 keep-alive clients
+The API as `drivelab serve` runs it (the real app under uvicorn in `--api-processes`
+processes on one socket, on a throwaway database in a temporary folder) and this process as
+the load: `--clients` concurrent HTTP/1.1 keep-alive clients
 alternate between listing runs (`GET /api/runs?limit=50`) and reading a run's 10 k metric
 points (`GET /api/runs/{id}/metrics`), for a fixed number of requests (bounded in time too),
 while a writer records a training update (10 metric points and the run's newest step, as a
@@ -27,7 +28,6 @@ import asyncio
 import gc
 import json
 import multiprocessing as mp
-import os
 import statistics
 import sys
 import tempfile
@@ -39,30 +39,6 @@ from typing import Any
 
 TOKEN = "bench-token-0123456789abcdef"
 HOST = "127.0.0.1"  # loopback only, always
-
-
-def _serve(url: str, port: int, ready: Any, cache_entries: int = 256) -> None:
-    from backend.app import create_app
-    from backend.server import Server
-    from backend.settings import Settings
-
-    settings = Settings(
-        db_url=url, admin_token=TOKEN, sse_poll_s=0.1, response_cache_entries=cache_entries
-    )
-    app = create_app(settings)
-    server = Server(app, host=HOST, port=port, log_level="error")
-    parent = os.getppid()
-
-    def watch() -> None:
-        # Never outlive the benchmark, even if it was killed.
-        while not server.should_exit:
-            if os.getppid() != parent:
-                server.stop()
-            time.sleep(0.5)
-
-    threading.Thread(target=watch, daemon=True).start()
-    ready.set()
-    server.run()
 
 
 def _populate(url: str, runs: int, steps: int, names: int) -> int:
@@ -187,9 +163,11 @@ async def _load(
 
     # Every client connects and makes one untimed request first, then all start together:
     # 50 connections opened at once are a start-up cost, not the steady latency measured.
+    # (It also fills each API process's cache: a connection stays with the process that
+    # accepted it.)
     conns = [_Conn(port) for _ in range(clients)]
-    for conn in conns:
-        await conn.get("/api/health")
+    for k, conn in enumerate(conns):
+        await conn.get(paths[k % 2])
     start = asyncio.Event()
 
     async def one_client(k: int) -> None:
@@ -345,17 +323,20 @@ class _Phase:
 def _phase(
     url: str, run_id: int, args: argparse.Namespace, cache_entries: int, sse: bool, first_step: int
 ) -> _Phase:
-    """One server process, the load with the writer beside it, then (if asked) the SSE delay."""
-    from backend.server import free_port
+    """The API as `drivelab serve` runs it (its processes on one socket), the load with the
+    writer beside it, then (if asked) the SSE delay."""
+    from backend.server import APIProcesses, free_port
+    from backend.settings import Settings
 
     port = free_port(HOST)
-    ctx = mp.get_context("spawn")
-    ready = ctx.Event()
-    server = ctx.Process(target=_serve, args=(url, port, ready, cache_entries), daemon=True)
+    settings = Settings(
+        db_url=url, admin_token=TOKEN, sse_poll_s=0.1, response_cache_entries=cache_entries
+    )
+    server = APIProcesses(settings, HOST, port, args.api_processes)
     server.start()
     try:
         base = f"http://{HOST}:{port}"
-        _wait_up(base, ready)
+        _wait_up(base)
         writer = _Writer(url, run_id, args.metric_names, args.write_every_s, first_step)
         gc.collect()
         gc.freeze()  # the load generator's own collector pauses are not the server's latency
@@ -365,10 +346,7 @@ def _phase(
             )
         delays = _sse_delays(base, url, run_id, args.sse_samples) if sse else []
     finally:
-        server.terminate()
-        server.join(15)
-        if server.is_alive():
-            server.kill()
+        server.stop()
     return _Phase(sorted(x * 1000 for x in lat), wall, errors, points, writer.writes, delays)
 
 
@@ -388,6 +366,12 @@ def main(argv: list[str] | None = None) -> int:
         help="a training update written this often during the load (0: none)",
     )
     p.add_argument("--baseline-requests", type=int, default=500)
+    p.add_argument(
+        "--api-processes",
+        type=int,
+        default=2,
+        help="processes serving the API, as `drivelab serve --api-processes` (default 2)",
+    )
     p.add_argument(
         "--no-baseline",
         action="store_true",
@@ -414,6 +398,7 @@ def main(argv: list[str] | None = None) -> int:
         "requests": len(main_.latencies_ms),
         "errors": main_.errors,
         "clients": args.clients,
+        "api_processes": args.api_processes,
         "metric_points_per_read": main_.points,
         "writes_during_load": main_.writes,
         "mix": "GET /api/runs?limit=50 | GET /api/runs/{id}/metrics, alternating",
@@ -450,11 +435,9 @@ def main(argv: list[str] | None = None) -> int:
     return 0 if errors == 0 and delays else 1
 
 
-def _wait_up(base: str, ready: Any) -> None:
+def _wait_up(base: str) -> None:
     import httpx
 
-    if not ready.wait(60):
-        raise RuntimeError("the server process did not start")
     deadline = time.monotonic() + 60
     while time.monotonic() < deadline:
         try:

@@ -1,8 +1,12 @@
-"""Running the app: a uvicorn server whose shutdown also ends open SSE streams."""
+"""Running the app: a uvicorn server whose shutdown also ends open SSE streams, in this
+process, in a thread (tests), or in several processes on one socket (`drivelab serve`)."""
 
 from __future__ import annotations
 
+import dataclasses
 import gc
+import multiprocessing as mp
+import os
 import socket
 import threading
 import time
@@ -10,6 +14,8 @@ from typing import Any
 
 import uvicorn
 from fastapi import FastAPI
+
+from backend.settings import Settings
 
 
 class Server(uvicorn.Server):
@@ -90,3 +96,84 @@ class ThreadedServer:
     def __exit__(self, *exc: object) -> None:
         self.server.stop()
         self.thread.join(timeout=15)
+
+
+def listen_socket(host: str, port: int) -> socket.socket:
+    """A listening TCP socket that several server processes can accept from."""
+    sock = socket.socket(socket.AF_INET6 if ":" in host else socket.AF_INET)
+    sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+    sock.bind((host, port))
+    sock.listen(2048)
+    sock.set_inheritable(True)
+    return sock
+
+
+def _api_process(settings: Settings, sock: socket.socket, parent: int) -> None:
+    from backend.app import create_app
+
+    server = Server(create_app(settings), log_level="warning")
+
+    def watch() -> None:
+        # Never outlive the process that started it (killed, it cannot stop us itself).
+        while not server.should_exit:
+            if os.getppid() != parent:
+                server.stop()
+            time.sleep(0.5)
+
+    threading.Thread(target=watch, name="parent-watch", daemon=True).start()
+    server.run(sockets=[sock])
+
+
+class APIProcesses:
+    """The app served by `n` processes from one listening socket.
+
+    One Python process is one core: under load the API is bound by the interpreter (routing,
+    validation, encoding), not by the database. The kernel gives each new connection to
+    whichever process accepts it first. Each process keeps its own response cache and
+    follows the database on its own (live updates poll it), so they need no coordination.
+    The caller has made the database and the token: the processes neither migrate nor seed.
+    """
+
+    def __init__(self, settings: Settings, host: str, port: int, n: int) -> None:
+        if n < 1:
+            raise ValueError("API processes must be 1 or more")
+        self.settings = dataclasses.replace(settings, migrate=False)
+        self.host, self.port, self.n = host, port, n
+        self._ctx = mp.get_context("spawn")
+        self._sock: socket.socket | None = None
+        self._procs: list[Any] = []
+
+    def start(self) -> None:
+        self._sock = listen_socket(self.host, self.port)
+        self._procs = [self._spawn() for _ in range(self.n)]
+
+    def _spawn(self) -> Any:
+        proc = self._ctx.Process(
+            target=_api_process,
+            args=(self.settings, self._sock, os.getpid()),
+            name="drivelab-api",
+            daemon=False,
+        )
+        proc.start()
+        return proc
+
+    def restart_dead(self) -> int:
+        """Start a new process for each that exited; returns how many."""
+        dead = [i for i, p in enumerate(self._procs) if not p.is_alive()]
+        for i in dead:
+            self._procs[i] = self._spawn()
+        return len(dead)
+
+    def stop(self, timeout_s: float = 15.0) -> None:
+        for p in self._procs:
+            if p.is_alive():
+                p.terminate()  # SIGTERM: a graceful shutdown that also ends SSE streams
+        deadline = time.monotonic() + timeout_s
+        for p in self._procs:
+            p.join(max(0.1, deadline - time.monotonic()))
+            if p.is_alive():
+                p.kill()
+                p.join(5)
+        if self._sock is not None:
+            self._sock.close()
+            self._sock = None

@@ -165,3 +165,46 @@ def test_killed_server_keeps_every_acknowledged_write(home: Path) -> None:
     finally:
         srv.signal_group(signal.SIGINT)
         srv.close()
+
+
+def _api_children(parent: int) -> list[int]:
+    """The API processes `drivelab serve` spawned (not its resource tracker or workers)."""
+    pids = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            ppid = int(stat.read_text().rsplit(")", 1)[1].split()[1])
+            cmd = (stat.parent / "cmdline").read_bytes().replace(b"\0", b" ")
+        except (OSError, IndexError, ValueError):
+            continue
+        if ppid == parent and b"spawn_main" in cmd and b"resource_tracker" not in cmd:
+            pids.append(int(stat.parent.name))
+    return pids
+
+
+def test_several_api_processes_share_the_port_and_one_that_dies_is_replaced(
+    home: Path,
+) -> None:
+    srv = Serve(home, "--workers", "0", "--no-seed", "--api-processes", "2")
+    try:
+        wait_for(lambda: len(_api_children(srv.proc.pid)) == 2, timeout=30, every=0.1)
+        # Fresh connections (each may land on either process) all get answers.
+        for _ in range(20):
+            with httpx.Client(base_url=srv.url, headers=srv.client.headers) as c:
+                assert c.get("/api/runs").status_code == 200
+        victim = _api_children(srv.proc.pid)[0]
+        os.kill(victim, signal.SIGKILL)
+        wait_for(
+            lambda: (
+                len(_api_children(srv.proc.pid)) == 2 and victim not in _api_children(srv.proc.pid)
+            ),
+            timeout=30,
+            every=0.1,
+        )
+        wait_for(lambda: srv.client.get("/api/health").status_code == 200, timeout=30)
+        srv.signal_group(signal.SIGINT)
+        assert srv.proc.wait(60) == 0
+        out = srv.output()
+    finally:
+        srv.close()
+    assert "2 API process(es)" in out and "started a new one" in out and "stopped" in out
+    assert "Traceback" not in out, out

@@ -3,8 +3,14 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
+import time
 from typing import Any
+
+# Two: the API is bound by the interpreter under load, and two processes served a poll storm
+# at 1.4-1.9x the rate of one on a 2-core machine (`python -m backend.bench --api-processes 1`).
+DEFAULT_API_PROCESSES = min(2, os.cpu_count() or 1)
 
 
 def _add_options(p: argparse.ArgumentParser) -> None:
@@ -12,6 +18,12 @@ def _add_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--port", type=int, default=8000, help="port (default 8000)")
     p.add_argument(
         "--workers", type=int, default=1, help="embedded job worker processes (default 1; 0: none)"
+    )
+    p.add_argument(
+        "--api-processes",
+        type=int,
+        default=DEFAULT_API_PROCESSES,
+        help=f"processes serving the API, one core each (default {DEFAULT_API_PROCESSES})",
     )
     p.add_argument(
         "--db", default=None, help="SQLAlchemy URL (default: DRIVELAB_DB_URL or ~/.drivelab)"
@@ -45,7 +57,7 @@ def register(subparsers: Any) -> None:
 def _serve(args: argparse.Namespace) -> int:
     from backend.app import create_app
     from backend.seed import seed
-    from backend.server import Server
+    from backend.server import APIProcesses, Server
     from backend.settings import Settings
     from db import default_url
     from workers.cli.main import CLIError
@@ -53,10 +65,13 @@ def _serve(args: argparse.Namespace) -> int:
 
     if args.workers < 0:
         raise CLIError("--workers must be 0 or more")
+    if args.api_processes < 1:
+        raise CLIError("--api-processes must be 1 or more")
     if not 0 < args.port < 65536:
         raise CLIError("--port must be between 1 and 65535")
     url = args.db or default_url()
-    app = create_app(Settings(db_url=url))
+    settings = Settings(db_url=url)
+    app = create_app(settings)
     db = app.state.db
     print(f"drivelab: database {url}", file=sys.stderr)
     if app.state.token_created:
@@ -80,17 +95,49 @@ def _serve(args: argparse.Namespace) -> int:
         pool.start()
     print(
         f"drivelab: serving on http://{args.host}:{args.port}/ (API docs /docs), "
-        f"{args.workers} worker(s); Ctrl-C stops",
+        f"{args.api_processes} API process(es), {args.workers} worker(s); Ctrl-C stops",
         file=sys.stderr,
     )
+    api = None
     try:
-        Server(app, host=args.host, port=args.port, log_level="warning").run()
+        if args.api_processes == 1:
+            Server(app, host=args.host, port=args.port, log_level="warning").run()
+        else:
+            settings.admin_token = app.state.admin_token
+            api = APIProcesses(settings, args.host, args.port, args.api_processes)
+            api.start()
+            _supervise(api)
     except KeyboardInterrupt:
-        pass  # uvicorn re-raises the Ctrl-C it handled; the shutdown below is the clean part
+        pass  # Ctrl-C: the shutdown below is the clean part
+    except OSError as exc:
+        raise CLIError(f"cannot serve on {args.host}:{args.port}: {exc.strerror}") from None
     finally:
+        if api is not None:
+            api.stop()
         if pool is not None:
             requeued = pool.stop()
             if requeued:
                 print(f"drivelab: requeued jobs {requeued}", file=sys.stderr)
         print("drivelab: stopped", file=sys.stderr)
     return 0
+
+
+def _supervise(api: Any) -> None:
+    """Wait for Ctrl-C or SIGTERM (also sent to the API processes, which stop on their own);
+    restart an API process that died meanwhile."""
+    import signal
+
+    stop = False
+
+    def on_signal(_sig: int, _frame: Any) -> None:
+        nonlocal stop
+        stop = True
+
+    old = signal.signal(signal.SIGTERM, on_signal)
+    try:
+        while not stop:
+            time.sleep(0.5)
+            if not stop and api.restart_dead():
+                print("drivelab: an API process exited; started a new one", file=sys.stderr)
+    finally:
+        signal.signal(signal.SIGTERM, old)
