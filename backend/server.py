@@ -7,6 +7,7 @@ import dataclasses
 import gc
 import multiprocessing as mp
 import os
+import signal
 import socket
 import threading
 import time
@@ -154,7 +155,14 @@ class APIProcesses:
             name="drivelab-api",
             daemon=False,
         )
-        proc.start()
+        # Born with SIGINT blocked, which it keeps: a Ctrl-C reaches the whole process
+        # group, and one that caught a process still importing printed a traceback. The
+        # parent stops its API processes with SIGTERM instead.
+        old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+        try:
+            proc.start()
+        finally:
+            signal.pthread_sigmask(signal.SIG_SETMASK, old)
         return proc
 
     def restart_dead(self) -> int:
