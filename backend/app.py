@@ -66,8 +66,9 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.include_router(health.router, prefix=API_PREFIX)
     app.include_router(events.router, prefix=API_PREFIX)  # its own auth (token in the query)
     # The dashboard's polled reads first: routes are matched in order. Each module is
-    # included straight into the app (not through one shared protected router), which
-    # halves the time FastAPI spends matching a path (measured).
+    # included straight into the app: through one shared protected router, FastAPI's path
+    # matching and dependency solving made an in-process call of /api/runs take 541 µs
+    # instead of 210 (a one-off profile).
     for module in (experiments_runs, jobs, drives, gp, tracks):
         app.include_router(module.router, prefix=API_PREFIX, dependencies=[Depends(require_admin)])
     if WEB_DIR.is_dir():
