@@ -6,9 +6,9 @@ unchanged, and answers `304 Not Modified` to a client that already holds it (ETa
 
 Metric points are append-only (a replayed step is ignored, never updated), so when a
 training adds an update the cached answer is extended, not rebuilt: the new points are read
-and appended to each series' encoded numbers, which costs a fraction of a millisecond where
-encoding 10 k points again costs ~15 ms of the interpreter's time (measured), time in which
-every other request waits. The extension is taken only when it is provably complete: the
+and appended to each series' encoded numbers, which costs about a millisecond where
+encoding 10 k points again costs 15-26 ms of the interpreter's time, time in which every
+other request waits (`python -m backend.bench`: metric_append_ms, metric_encode_ms). The extension is taken only when it is provably complete: the
 revision counts every inserted, changed or deleted point of the run, so if it grew by
 exactly the number of new points found after the old answer's last step, nothing else
 changed. Otherwise (or for a `names` filter, whose revision also counts other names) the
@@ -222,7 +222,7 @@ async def read(
     async def make(old: Series | None) -> Series:
         # Appending a training update reads a few rows: on the loop, at once. In a thread it
         # would wait for the interpreter lock at each of its database calls while the loop
-        # serves the requests that wait for it (measured: 15 ms instead of 0.3 ms).
+        # serves the requests that wait for it (measured: up to 15 ms instead of about 1).
         if old is not None:
             extended = extend(db, key, old)
             if extended is not None:
