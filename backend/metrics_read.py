@@ -8,11 +8,12 @@ Metric points are append-only (a replayed step is ignored, never updated), so wh
 training adds an update the cached answer is extended, not rebuilt: the new points are read
 and appended to each series' encoded numbers, which costs about a millisecond where
 encoding 10 k points again costs 15-26 ms of the interpreter's time, time in which every
-other request waits (`python -m backend.bench`: metric_append_ms, metric_encode_ms). The extension is taken only when it is provably complete: the
-revision counts every inserted, changed or deleted point of the run, so if it grew by
-exactly the number of new points found after the old answer's last step, nothing else
-changed. Otherwise (or for a `names` filter, whose revision also counts other names) the
-answer is encoded afresh.
+other request waits (`python -m backend.bench`: metric_append_ms, metric_encode_ms).
+
+The extension is taken only when it is provably complete: the revision counts every
+inserted, changed or deleted point of the run, so if it grew by exactly the number of new
+points found after the old answer's last step, nothing else changed. Otherwise (or for a
+`names` filter, whose revision also counts other names) the answer is encoded afresh.
 """
 
 from __future__ import annotations
