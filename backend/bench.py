@@ -97,6 +97,11 @@ class _Conn:
             self.writer.close()
 
 
+def _update(step: int, names: int) -> dict[str, float]:
+    """One training update's scalars, as the populated run has them."""
+    return {f"metric/{j}": step * 1e-6 + j for j in range(names)}
+
+
 def _write_loop(
     url: str, run_id: int, names: int, period_s: float, first_step: int, stop: Any, count: Any
 ) -> None:
@@ -107,8 +112,7 @@ def _write_loop(
     while not stop.wait(period_s):
         step += 512
         with db.write() as s:
-            values = {f"metric/{j}": step * 1e-6 + j for j in range(names)}
-            metrics.record(s, run_id, step, values)
+            metrics.record(s, run_id, step, _update(step, names))
         count.value += 1
     db.dispose()
 
@@ -139,7 +143,7 @@ class _Writer:
 
     def __exit__(self, *exc: object) -> None:
         self._stop.set()
-        if self._proc.is_alive() or self._proc.pid is not None:
+        if self._proc.pid is not None:  # started
             self._proc.join(30)
 
 
@@ -281,7 +285,7 @@ def _parts(url: str, run_id: int, names: int) -> dict[str, float]:
     for _ in range(20):
         step += 512
         with db.write() as s:
-            metrics.record(s, run_id, step, {f"metric/{j}": step * 1e-6 + j for j in range(names)})
+            metrics.record(s, run_id, step, _update(step, names))
         t0 = time.perf_counter()
         extended = metrics_read.extend(db, key, entry)
         appends.append(time.perf_counter() - t0)
@@ -351,6 +355,8 @@ def _phase(
 
 
 def main(argv: list[str] | None = None) -> int:
+    from workers.cli.serve import DEFAULT_API_PROCESSES
+
     p = argparse.ArgumentParser(prog="python -m backend.bench", description=__doc__)
     p.add_argument("--clients", type=int, default=50)
     p.add_argument("--requests", type=int, default=20000)
@@ -369,8 +375,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument(
         "--api-processes",
         type=int,
-        default=2,
-        help="processes serving the API, as `drivelab serve --api-processes` (default 2)",
+        default=DEFAULT_API_PROCESSES,
+        help="processes serving the API, as `drivelab serve --api-processes` "
+        f"(default {DEFAULT_API_PROCESSES}, as there)",
     )
     p.add_argument(
         "--no-baseline",

@@ -223,7 +223,7 @@ async def read(
     async def make(old: Series | None) -> Series:
         # Appending a training update reads a few rows: on the loop, at once. In a thread it
         # would wait for the interpreter lock at each of its database calls while the loop
-        # serves the requests that wait for it (measured: up to 15 ms instead of about 1).
+        # serves the requests that wait for it (instrumented once: up to 15 ms instead of about 1).
         if old is not None:
             extended = extend(db, key, old)
             if extended is not None:

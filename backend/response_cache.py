@@ -52,7 +52,7 @@ class VersionedCache(Generic[E]):
         # ETags carry it: a restarted server (perhaps on another database) never answers
         # 304 to a tag that an earlier process handed out.
         self.nonce = secrets.token_hex(4)
-        self.builds = 0  # entries built, for tests and the benchmark's report
+        self.builds = 0  # entries built (the tests count them)
         self._items: OrderedDict[Hashable, E] = OrderedDict()
         self._bytes = 0
         self._building: dict[tuple[Hashable, int], asyncio.Future[E]] = {}

@@ -40,8 +40,9 @@ class Server(uvicorn.Server):
         await super().startup(sockets=sockets)
         # Everything loaded so far (the app, SQLAlchemy, pydantic, numpy) lives as long as
         # the process. Left to the collector, each full collection walks all of it: 50-110
-        # ms pauses (measured) that every request in flight waits out, the largest part of
-        # the p99 of `python -m backend.bench` then. Frozen, a collection sees only new objects.
+        # ms pauses (measured once with gc.callbacks) that every request in flight waits
+        # out, the largest part of the p99 of `python -m backend.bench` then. Frozen, a
+        # collection sees only new objects.
         # Only when the server owns the process: a server in a thread (tests) would freeze
         # its host's objects, whose cycles would then never be collected.
         if threading.current_thread() is threading.main_thread():

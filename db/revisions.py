@@ -21,6 +21,7 @@ if TYPE_CHECKING:
     from db.engine import Database
 
 RUNS = "runs"
+_REVISION_SQL = "SELECT rev FROM revisions WHERE name = ?"
 
 # (trigger name, table, event, the revision name as an SQL expression over NEW/OLD)
 _TRIGGERS = [
@@ -63,7 +64,7 @@ def current(db: Database, name: str) -> int | None:
     """The revision `name` (0 before its first change), or None where none are kept."""
     if not db.has_lookup:
         return None
-    row = db.lookup("SELECT rev FROM revisions WHERE name = ?", (name,))
+    row = db.lookup(_REVISION_SQL, (name,))
     return int(row[0]) if row else 0
 
 
@@ -74,5 +75,5 @@ def in_session(session: Session, name: str) -> int | None:
     if conn.dialect.name != "sqlite":
         return None
     raw = conn.connection.driver_connection
-    row = raw.execute("SELECT rev FROM revisions WHERE name = ?", (name,)).fetchone()  # type: ignore[union-attr]
+    row = raw.execute(_REVISION_SQL, (name,)).fetchone()  # type: ignore[union-attr]
     return int(row[0]) if row else 0

@@ -7,6 +7,7 @@ tracks and layouts are checked against `workers.sim` only when it can be importe
 from __future__ import annotations
 
 import dataclasses
+import functools
 from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationInfo, field_validator
@@ -169,9 +170,19 @@ def learner_options(fields: dict[str, Any], overrides: dict[str, Any], seed: int
     return data
 
 
+@functools.cache
+def _train_config_adapter() -> Any:
+    """Built once: making a TypeAdapter walks the whole config class."""
+    from pydantic import TypeAdapter
+
+    from workers.rl.config import TrainConfig
+
+    return TypeAdapter(TrainConfig)
+
+
 def checked_overrides(options: dict[str, Any], overrides: dict[str, Any]) -> dict[str, Any]:
     """`overrides` as the learner's config reads them; ValueError naming what is wrong."""
-    from pydantic import TypeAdapter, ValidationError
+    from pydantic import ValidationError
 
     from workers.rl.config import TrainConfig
 
@@ -180,7 +191,7 @@ def checked_overrides(options: dict[str, Any], overrides: dict[str, Any]) -> dic
     if unknown:
         raise ValueError(f"unknown training options {unknown}; known: {', '.join(sorted(known))}")
     try:
-        config = TypeAdapter(TrainConfig).validate_python(options)
+        config = _train_config_adapter().validate_python(options)
     except ValidationError as exc:
         problems = "; ".join(
             f"{'.'.join(str(p) for p in e['loc']) or 'together'}: "
