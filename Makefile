@@ -2,7 +2,7 @@
 PY := .venv/bin/python
 PIP := .venv/bin/pip
 
-.PHONY: setup run test lint format bench clean
+.PHONY: setup system run test lint format bench clean
 
 .venv/.installed: pyproject.toml
 	python3 -m venv .venv
@@ -10,9 +10,17 @@ PIP := .venv/bin/pip
 	$(PIP) install -q -e ".[dev]"
 	touch .venv/.installed
 
-setup: .venv/.installed
+# The pages' libraries (uPlot, three.js), pinned by the lock file and served by the API.
+web/node_modules/.installed: web/package.json web/package-lock.json
+	cd web && npm ci --no-audit --no-fund --loglevel=error
+	touch web/node_modules/.installed
 
-run: setup
+system:
+	bash .ci/install-system-packages
+
+setup: .venv/.installed web/node_modules/.installed system
+
+run: .venv/.installed web/node_modules/.installed
 	.venv/bin/drivelab run
 
 test: setup
@@ -28,4 +36,4 @@ bench: setup
 	$(PY) -m workers.sim.bench
 
 clean:
-	rm -rf .venv build *.egg-info
+	rm -rf .venv build *.egg-info web/node_modules
