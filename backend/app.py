@@ -9,21 +9,24 @@ from __future__ import annotations
 import threading
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
-from pathlib import Path
 
 from fastapi import Depends, FastAPI
 from fastapi.middleware.cors import CORSMiddleware
-from fastapi.staticfiles import StaticFiles
 
-from backend import errors
+from backend import errors, openapi, static
 from backend.auth import load_or_create_token, require_admin
 from backend.response_cache import VersionedCache
-from backend.routes import drives, events, experiments_runs, gp, health, jobs, tracks
+from backend.routes import dashboard, drives, events, experiments_runs, gp, health, jobs, tracks
+from backend.routes import drive as drive_routes
+from backend.routes import scene as scene_routes
+from backend.routes import session as session_routes
+from backend.routes import studies as study_routes
+from backend.routes import vote as vote_routes
 from backend.settings import Settings
-from db import open_database
+from backend.static import WEB_DIR  # noqa: F401  (tests and tools find the pages here)
+from db import open_database, revisions
 
 API_PREFIX = "/api"
-WEB_DIR = Path(__file__).resolve().parents[1] / "web"
 
 
 def create_app(settings: Settings | None = None) -> FastAPI:
@@ -45,14 +48,15 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         summary="Human-like driving policies: demos, GP fits, PPO trainings, evaluations.",
         version="0.1.0",
         lifespan=lifespan,
-        max_body_size=settings.max_body_bytes,
     )
     app.state.db = db
     app.state.settings = settings
     app.state.admin_token = token
     app.state.token_created = created
     app.state.stopping = threading.Event()
-    app.state.response_cache = VersionedCache(max_entries=settings.response_cache_entries)
+    app.state.response_cache = VersionedCache(
+        max_entries=settings.response_cache_entries, salt=revisions.database_id(db)
+    )
 
     if settings.cors_origins:
         app.add_middleware(
@@ -61,17 +65,41 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             allow_methods=["GET", "POST", "DELETE"],
             allow_headers=["Authorization", "Content-Type", "Last-Event-ID"],
         )
+    # Our own limit, not FastAPI's max_body_size: its refusal of an announced length is plain text.
+    app.add_middleware(errors.BodyLimit, max_bytes=settings.max_body_bytes)
     errors.install(app)
+    openapi.install(app)
 
     app.include_router(health.router, prefix=API_PREFIX)
     app.include_router(events.router, prefix=API_PREFIX)  # its own auth (token in the query)
+    app.include_router(session_routes.router, prefix=API_PREFIX)  # sign-in: the token itself
     # The dashboard's polled reads first: routes are matched in order. Each module is
     # included straight into the app: through one shared protected router, FastAPI's path
     # matching and dependency solving made an in-process call of /api/runs take 541 µs
     # instead of 210 (a one-off profile).
-    for module in (experiments_runs, jobs, drives, gp, tracks):
-        app.include_router(module.router, prefix=API_PREFIX, dependencies=[Depends(require_admin)])
-    if WEB_DIR.is_dir():
-        # The browser pages (no secrets in them; every API call they make needs the token).
-        app.mount("/", StaticFiles(directory=WEB_DIR, html=True), name="web")
+    for module in (experiments_runs, jobs, drives, gp, tracks, dashboard):
+        app.include_router(
+            module.router,
+            prefix=API_PREFIX,
+            dependencies=[Depends(require_admin)],
+            responses=errors.responses(401, 403),
+        )
+    for module in (drive_routes, scene_routes):  # the drive page and the 3D view
+        app.include_router(
+            module.router,
+            prefix=API_PREFIX,
+            dependencies=[Depends(require_admin)],
+            responses=errors.responses(401, 403),
+        )
+    app.include_router(drive_routes.ws_router)  # /ws/drive: checks its own auth
+    app.include_router(
+        study_routes.router,
+        prefix=API_PREFIX,
+        dependencies=[Depends(require_admin)],
+        responses=errors.responses(401, 403),
+    )
+    # The public voting page and its API: no token, its own cookie (backend/routes/vote.py).
+    app.include_router(vote_routes.router)
+    # The dashboard's pages and libraries: keep this last, after every other route.
+    static.install(app)
     return app

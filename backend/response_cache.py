@@ -14,7 +14,7 @@ Used from the event loop only (the async routes), which is why it needs no lock.
 from __future__ import annotations
 
 import asyncio
-import secrets
+import hashlib
 from collections import OrderedDict
 from collections.abc import Awaitable, Callable, Hashable
 from dataclasses import dataclass
@@ -45,13 +45,27 @@ class Body:
         return len(self.body)
 
 
+def etag_matches(if_none_match: str | None, etag: str) -> bool:
+    """Whether an `If-None-Match` header names `etag`: a list, weak tags (`W/"..."`, the
+    weak comparison of RFC 9110 that GET uses) and `*` included."""
+    if not if_none_match:
+        return False
+    if if_none_match.strip() == "*":
+        return True
+    mine = etag.removeprefix("W/")
+    return any(t.strip().removeprefix("W/") == mine for t in if_none_match.split(","))
+
+
 class VersionedCache(Generic[E]):
-    def __init__(self, max_entries: int = 256, max_bytes: int = 64 * 1024 * 1024) -> None:
+    def __init__(
+        self, max_entries: int = 256, max_bytes: int = 64 * 1024 * 1024, salt: int | str = 0
+    ) -> None:
         self.max_entries = max_entries
         self.max_bytes = max_bytes
-        # ETags carry it: a restarted server (perhaps on another database) never answers
-        # 304 to a tag that an earlier process handed out.
-        self.nonce = secrets.token_hex(4)
+        # ETags carry it with the data's revision, and nothing of the process: every API
+        # process serving one database tags an unchanged answer alike (`db.revisions.
+        # database_id`), and a tag from another database never matches.
+        self.salt = str(salt)
         self.builds = 0  # entries built (the tests count them)
         self._items: OrderedDict[Hashable, E] = OrderedDict()
         self._bytes = 0
@@ -61,9 +75,12 @@ class VersionedCache(Generic[E]):
         return len(self._items)
 
     def etag(self, prefix: str, entry: Entry, key: Hashable) -> str | None:
+        """A weak tag of the answer to `key` at the entry's revision: a function of the data
+        only. (`hash()` is salted per process; the key's repr is not.)"""
         if entry.version is None:
             return None
-        return f'"{prefix}{entry.version}-{self.nonce}-{abs(hash(key)) % 10**8:08d}"'
+        digest = hashlib.blake2b(repr(key).encode(), digest_size=6).hexdigest()
+        return f'W/"{prefix}{entry.version}-{self.salt}-{digest}"'
 
     async def get(
         self, key: Hashable, version: int | None, build: Callable[[E | None], Awaitable[E]]

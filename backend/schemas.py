@@ -8,7 +8,14 @@ from typing import Annotated, Any, Generic, Literal, TypeVar
 from fastapi import Path
 from pydantic import BaseModel, ConfigDict, Field
 
-from workers.jobs.params import RunConfig
+from db.models import Status
+from workers.jobs.params import (
+    DemosParams,
+    EvaluateParams,
+    GPFitParams,
+    ImportParams,
+    RunConfig,
+)
 
 T = TypeVar("T")
 
@@ -30,6 +37,21 @@ class Page(BaseModel, Generic[T]):
     total: int
     limit: int
     offset: int
+
+
+class ErrorItem(BaseModel):
+    type: str = Field(description="what kind of error: not_found, conflict, value_error, ...")
+    loc: list[str | int] = Field(
+        description='where: ["body", field, ...], ["path", name], ["query", name] or []'
+    )
+    msg: str = Field(description="the problem in words")
+    input: Any = Field(None, description="the value refused (422 only)")
+
+
+class ErrorBody(BaseModel):
+    """Every error answer: a list of problems, FastAPI's 422 shape."""
+
+    detail: list[ErrorItem]
 
 
 class Health(BaseModel):
@@ -91,11 +113,12 @@ class DriveSamples(BaseModel):
 class GPFitOut(Out):
     id: int
     name: str
-    layout_id: int
+    status: Status = Field(description="of its job; the fit's parts are there once succeeded")
+    layout_id: int | None
     driver_id: int | None
     source: str
     drive_ids: list[Any]
-    track_length_m: float
+    track_length_m: float | None
     summary: dict[str, Any]
     job_id: int | None
     created_at: datetime
@@ -130,10 +153,30 @@ class ExperimentIn(In):
     description: str = Field("", max_length=10_000)
 
 
+Tag = Annotated[str, Field(min_length=1, max_length=64, pattern=r"^[A-Za-z0-9_.:/+-]+$")]
+Tags = Annotated[list[Tag], Field(max_length=32)]
+Note = Annotated[str, Field(max_length=10_000)]
+
+
+class Labels(In):
+    """A change of a run's or an experiment's labels: each field given is set."""
+
+    tags: Tags | None = Field(None, description="the whole set (replaces the old one)")
+    note: Note | None = None
+    archived: bool | None = Field(None, description="archived ones are left out of lists")
+
+
+class ExperimentPatch(Labels):
+    description: str | None = Field(None, max_length=10_000)
+
+
 class ExperimentOut(Out):
     id: int
     name: str
     description: str
+    tags: list[str]
+    note: str
+    archived_at: datetime | None
     created_at: datetime
 
 
@@ -150,10 +193,13 @@ class RunOut(Out):
     name: str
     config: dict[str, Any]
     seed: int
-    status: str
+    status: Status
     gp_fit_id: int | None
     job_id: int | None
     last_step: int
+    tags: list[str]
+    note: str
+    archived_at: datetime | None
     created_at: datetime
     updated_at: datetime
 
@@ -192,6 +238,7 @@ class EvaluationIn(In):
 class EvaluationOut(Out):
     id: int
     run_id: int
+    status: Status = Field(description="of its job; the numbers are there once succeeded")
     checkpoint_id: int | None
     layout_id: int | None
     mode: str
@@ -208,21 +255,43 @@ class EvaluationOut(Out):
 # -- jobs ---------------------------------------------------------------------------------
 
 
-class JobIn(In):
-    kind: Literal["demos", "import", "gp-fit", "evaluate"] = Field(
-        description="trainings are queued by creating a run"
-    )
-    params: dict[str, Any] = Field(default_factory=dict)
-    priority: int = Field(0, ge=-1000, le=1000)
+class _JobIn(In):
+    priority: int = Field(0, ge=-1000, le=1000, description="lower runs first")
     max_attempts: int = Field(3, ge=1, le=20)
-    after_job_id: int | None = Field(None, ge=1, le=MAX_ID)
+    after_job_id: int | None = Field(None, ge=1, le=MAX_ID, description="wait for this job")
+
+
+class DemosJobIn(_JobIn):
+    kind: Literal["demos"]
+    params: DemosParams = Field(default_factory=DemosParams)
+
+
+class ImportJobIn(_JobIn):
+    kind: Literal["import"]
+    params: ImportParams
+
+
+class GPFitJobIn(_JobIn):
+    kind: Literal["gp-fit"]
+    params: GPFitParams = Field(default_factory=GPFitParams)
+
+
+class EvaluateJobIn(_JobIn):
+    kind: Literal["evaluate"]
+    params: EvaluateParams
+
+
+# Each kind's parameters are their own schema; trainings are queued by creating a run.
+JobIn = Annotated[
+    DemosJobIn | ImportJobIn | GPFitJobIn | EvaluateJobIn, Field(discriminator="kind")
+]
 
 
 class JobOut(Out):
     id: int
     kind: str
     params: dict[str, Any]
-    status: str
+    status: Status
     priority: int
     progress: float
     message: str
@@ -240,11 +309,20 @@ class JobOut(Out):
     finished_at: datetime | None
 
 
+class AttemptLog(Out):
+    attempt: int = Field(description="1 for its first run, and so on (clean stops included)")
+    worker_id: str | None
+    outcome: str = Field(description="succeeded, failed, cancelled, released or lost")
+    text: str
+    ended_at: datetime
+
+
 class JobLogs(BaseModel):
     id: int
-    status: str
-    log_tail: str
+    status: Status
+    log_tail: str = Field(description="the log of the newest attempt (the running one's)")
     error: str
+    attempts: list[AttemptLog] = Field(description="every ended attempt, oldest first")
 
 
 class RunCreated(BaseModel):
@@ -254,3 +332,5 @@ class RunCreated(BaseModel):
 
 class ImportResult(BaseModel):
     drives: list[DriveOut]
+    sha256: str = Field(description="of the file: the same file uploaded again is stored once")
+    duplicate: bool = Field(description="true: stored before; these are the drives from then")

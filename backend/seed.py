@@ -13,6 +13,7 @@ from sqlalchemy import func, select
 
 from backend.crud import create_experiment, create_job, create_run
 from backend.schemas import RunIn
+from backend.studies.seed import seed_demo_study
 from db.engine import Database
 from db.models import Drive, Experiment, Job
 from workers.jobs.params import RunConfig
@@ -70,10 +71,13 @@ def seed(db: Database, plan: SeedPlan | None = None) -> dict[str, int] | None:
         ev = create_job(
             s, "evaluate", {"run_id": run.id, "rounds": plan.eval_rounds}, after_job_id=train.id
         )
+        # The blind Turing test's demo study: synthetic humans against the shipped agent.
+        study = seed_demo_study(s, db.artifact_dir, demos.id) or {}
         return {
             "demos": demos.id,
             "gp_fit": fit.id,
             "train": train.id,
             "evaluate": ev.id,
             "run": run.id,
+            **study,
         }

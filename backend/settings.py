@@ -32,3 +32,5 @@ class Settings:
     # Encoded answers of the hot reads kept in memory (`backend/response_cache.py`); 0 keeps
     # and shares none, so every request reads and encodes (the benchmark's baseline).
     response_cache_entries: int = 256
+    # The viser 3D view's port (`drivelab serve --scene-port`); None: no scene server runs.
+    scene_port: int | None = None

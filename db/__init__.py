@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from db import studies as _studies  # noqa: F401  (the study tables join Base.metadata)
 from db.engine import Database, default_url
 
 

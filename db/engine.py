@@ -114,8 +114,9 @@ class Database:
         self._lookup_path: str | None = None
         if parsed.get_backend_name() == "sqlite" and parsed.database not in (None, "", ":memory:"):
             self._lookup_path = str(Path(parsed.database).expanduser())
+        self._lookup_pg = self.engine.dialect.name == "postgresql"
         self._lookup_local = threading.local()
-        self._lookup_conns: list[sqlite3.Connection] = []
+        self._lookup_conns: list[Any] = []
         self._lookup_lock = threading.Lock()
 
     @property
@@ -139,18 +140,22 @@ class Database:
 
     @property
     def has_lookup(self) -> bool:
-        """Whether `lookup` works: an SQLite file (not another database, not in memory)."""
-        return self._lookup_path is not None
+        """Whether `lookup` works: an SQLite file or PostgreSQL (not SQLite in memory)."""
+        return self._lookup_path is not None or self._lookup_pg
 
     def lookup(self, sql: str, params: tuple[Any, ...] = ()) -> tuple[Any, ...] | None:
-        """The first row of one small read on this thread's own read-only SQLite connection.
+        """The first row of one small read on this thread's own read-only connection.
 
         For the hot reads of the API (a revision check before a cached answer): a session
         costs ~100 µs to open, begin, roll back and close around a lookup that takes 2 µs.
         One statement is one snapshot, so use it only for a read that stands alone.
+        Placeholders are `?` on every store. On PostgreSQL the connection is its own (in
+        autocommit, read-only), not one of the pool's: one round trip a lookup.
         """
+        if self._lookup_pg:
+            return self._pg_lookup(sql, params)
         if self._lookup_path is None:
-            raise RuntimeError("lookup needs an SQLite file database; check has_lookup first")
+            raise RuntimeError("lookup needs an SQLite file or PostgreSQL; check has_lookup first")
         conn: sqlite3.Connection | None = getattr(self._lookup_local, "conn", None)
         if conn is None:
             conn = sqlite3.connect(
@@ -163,11 +168,35 @@ class Database:
         row: tuple[Any, ...] | None = conn.execute(sql, params).fetchone()
         return row
 
+    def _pg_lookup(self, sql: str, params: tuple[Any, ...]) -> tuple[Any, ...] | None:
+        query = sql.replace("%", "%%").replace("?", "%s")
+        for attempt in (1, 2):
+            conn = getattr(self._lookup_local, "conn", None)
+            if conn is None:
+                cargs, cparams = self.engine.dialect.create_connect_args(self.engine.url)
+                conn = self.engine.dialect.loaded_dbapi.connect(*cargs, **cparams)
+                conn.autocommit = True
+                conn.execute("SET default_transaction_read_only = on")
+                self._lookup_local.conn = conn
+                with self._lookup_lock:
+                    self._lookup_conns.append(conn)
+            try:
+                row: tuple[Any, ...] | None = conn.execute(query, params).fetchone()
+                return row
+            except self.engine.dialect.loaded_dbapi.OperationalError:
+                # The server closed it (a restart, an idle timeout): one new connection.
+                self._lookup_local.conn = None
+                with contextlib.suppress(Exception):
+                    conn.close()
+                if attempt == 2 or not conn.closed:
+                    raise
+        return None
+
     def dispose(self) -> None:
         with self._lookup_lock:
             conns, self._lookup_conns = self._lookup_conns, []
         for conn in conns:
-            # One made in another thread refuses; it closes when it is freed.
+            # An SQLite one made in another thread refuses; it closes when it is freed.
             with contextlib.suppress(sqlite3.ProgrammingError):
                 conn.close()
         self._lookup_local = threading.local()

@@ -14,14 +14,15 @@ from db.models import Event, MetricPoint, Run
 def insert_new(session: Session, rows: list[dict[str, Any]]) -> int:
     """Insert metric points, skipping (run, step, name) keys already stored."""
     dialect = session.get_bind().dialect.name
-    if dialect in ("sqlite", "postgresql"):
-        if dialect == "sqlite":
-            stmt = sqlite_insert(MetricPoint).values(rows).on_conflict_do_nothing()
-        else:
-            from sqlalchemy.dialects.postgresql import insert as pg_insert
-
-            stmt = pg_insert(MetricPoint).values(rows).on_conflict_do_nothing()
+    if dialect == "sqlite":
+        stmt = sqlite_insert(MetricPoint).values(rows).on_conflict_do_nothing()
         return int(session.execute(stmt).rowcount or 0)  # type: ignore[attr-defined]
+    if dialect == "postgresql":
+        from sqlalchemy.dialects.postgresql import insert as pg_insert
+
+        # psycopg reports no rowcount for this statement (-1): count the rows it returns.
+        pg_stmt = pg_insert(MetricPoint).values(rows).on_conflict_do_nothing()
+        return len(session.execute(pg_stmt.returning(MetricPoint.step)).all())
     # Any other database: look first (the caller holds the run's job, so no one else writes).
     n = 0
     for row in rows:

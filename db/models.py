@@ -6,6 +6,7 @@ Every change here needs a migration in `db/migrations/versions/` (a test compare
 from __future__ import annotations
 
 from datetime import UTC, datetime
+from enum import StrEnum
 from typing import Any, ClassVar
 
 from sqlalchemy import (
@@ -56,9 +57,17 @@ class Base(DeclarativeBase):
     }
 
 
-JOB_STATUSES = ("queued", "running", "succeeded", "failed", "cancelled")
-TERMINAL_STATUSES = ("succeeded", "failed", "cancelled")
-RUN_STATUSES = ("queued", "running", "succeeded", "failed", "cancelled")
+class Status(StrEnum):
+    """Of a job, and of a run (which follows its training job)."""
+
+    QUEUED = "queued"
+    RUNNING = "running"
+    SUCCEEDED = "succeeded"
+    FAILED = "failed"
+    CANCELLED = "cancelled"
+
+
+TERMINAL_STATUSES = (Status.SUCCEEDED, Status.FAILED, Status.CANCELLED)
 
 
 class Track(Base):
@@ -112,6 +121,8 @@ class Drive(Base):
     distance_m: Mapped[float] = mapped_column(Float)
     samples: Mapped[bytes] = mapped_column(LargeBinary, deferred=True)
     meta: Mapped[dict[str, Any]] = mapped_column(default=dict)
+    # SHA-256 of the uploaded file it came from: the same file uploaded again is stored once.
+    content_sha256: Mapped[str | None] = mapped_column(String(64), index=True)
     run_id: Mapped[int | None] = mapped_column(ForeignKey("runs.id", ondelete="SET NULL"))
     evaluation_id: Mapped[int | None] = mapped_column(
         ForeignKey("evaluations.id", ondelete="SET NULL")
@@ -126,13 +137,16 @@ class GPFit(Base):
 
     id: Mapped[int] = mapped_column(primary_key=True)
     name: Mapped[str] = mapped_column(String(128))
-    layout_id: Mapped[int] = mapped_column(ForeignKey("layouts.id"), index=True)
+    # Made when queued, filled in when fitted: until then (status not succeeded) the place,
+    # the length and the models are empty.
+    status: Mapped[str] = mapped_column(String(16), default="succeeded")
+    layout_id: Mapped[int | None] = mapped_column(ForeignKey("layouts.id"), index=True)
     driver_id: Mapped[int | None] = mapped_column(ForeignKey("drivers.id", ondelete="SET NULL"))
     source: Mapped[str] = mapped_column(String(16))
     drive_ids: Mapped[list[Any]] = mapped_column(default=list)
-    track_length_m: Mapped[float] = mapped_column(Float)
-    d_model: Mapped[bytes] = mapped_column(LargeBinary, deferred=True)
-    v_model: Mapped[bytes] = mapped_column(LargeBinary, deferred=True)
+    track_length_m: Mapped[float | None] = mapped_column(Float)
+    d_model: Mapped[bytes | None] = mapped_column(LargeBinary, deferred=True)
+    v_model: Mapped[bytes | None] = mapped_column(LargeBinary, deferred=True)
     summary: Mapped[dict[str, Any]] = mapped_column(default=dict)
     job_id: Mapped[int | None] = mapped_column(ForeignKey("jobs.id", ondelete="SET NULL"))
     created_at: Mapped[datetime] = mapped_column(default=utcnow)
@@ -144,6 +158,9 @@ class Experiment(Base):
     id: Mapped[int] = mapped_column(primary_key=True)
     name: Mapped[str] = mapped_column(String(128), unique=True)
     description: Mapped[str] = mapped_column(Text, default="")
+    tags: Mapped[list[Any]] = mapped_column(default=list)
+    note: Mapped[str] = mapped_column(Text, default="")
+    archived_at: Mapped[datetime | None] = mapped_column()
     created_at: Mapped[datetime] = mapped_column(default=utcnow)
 
 
@@ -160,6 +177,9 @@ class Run(Base):
     gp_fit_id: Mapped[int | None] = mapped_column(ForeignKey("gp_fits.id", ondelete="SET NULL"))
     job_id: Mapped[int | None] = mapped_column(ForeignKey("jobs.id", ondelete="SET NULL"))
     last_step: Mapped[int] = mapped_column(Integer, default=0)
+    tags: Mapped[list[Any]] = mapped_column(default=list)
+    note: Mapped[str] = mapped_column(Text, default="")
+    archived_at: Mapped[datetime | None] = mapped_column()
     created_at: Mapped[datetime] = mapped_column(default=utcnow, index=True)
     updated_at: Mapped[datetime] = mapped_column(default=utcnow, onupdate=utcnow)
 
@@ -199,6 +219,8 @@ class Evaluation(Base):
         ForeignKey("checkpoints.id", ondelete="SET NULL")
     )
     layout_id: Mapped[int | None] = mapped_column(ForeignKey("layouts.id"))
+    # Made when queued (status follows its job), filled in by the evaluation.
+    status: Mapped[str] = mapped_column(String(16), default="succeeded")
     mode: Mapped[str] = mapped_column(String(16))
     rounds: Mapped[int] = mapped_column(Integer)
     collisions: Mapped[int] = mapped_column(Integer, default=0)
@@ -244,6 +266,20 @@ class Job(Base):
     updated_at: Mapped[datetime] = mapped_column(default=utcnow, onupdate=utcnow)
 
 
+class JobLog(Base):
+    """The log of one ended attempt of a job (the running attempt's is `Job.log_tail`)."""
+
+    __tablename__ = "job_logs"
+
+    job_id: Mapped[int] = mapped_column(ForeignKey("jobs.id", ondelete="CASCADE"), primary_key=True)
+    attempt: Mapped[int] = mapped_column(Integer, primary_key=True)
+    worker_id: Mapped[str | None] = mapped_column(String(128))
+    # succeeded | failed | cancelled | released (clean stop) | lost (the worker died)
+    outcome: Mapped[str] = mapped_column(String(16))
+    text: Mapped[str] = mapped_column(Text, default="")
+    ended_at: Mapped[datetime] = mapped_column(default=utcnow)
+
+
 class Event(Base):
     """The live-update log behind SSE: its id is the SSE event id a client resumes from."""
 
@@ -276,3 +312,15 @@ class Revision(Base):
 
     name: Mapped[str] = mapped_column(String(64), primary_key=True)
     rev: Mapped[int] = mapped_column(Integer, default=0)
+
+
+class BrowserSession(Base):
+    """A signed-in browser (the dashboard). The cookie holds a random id; only its SHA-256 is
+    stored, so a copy of the database does not sign anyone in."""
+
+    __tablename__ = "browser_sessions"
+
+    id_hash: Mapped[str] = mapped_column(String(64), primary_key=True)
+    csrf: Mapped[str] = mapped_column(String(64))
+    created_at: Mapped[datetime] = mapped_column(default=utcnow)
+    expires_at: Mapped[datetime] = mapped_column(index=True)

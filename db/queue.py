@@ -13,13 +13,25 @@ from dataclasses import dataclass
 from datetime import timedelta
 from typing import Any
 
-from sqlalchemy import exists, or_, select, update
+from sqlalchemy import exists, func, or_, select, update
 from sqlalchemy.orm import Session, aliased
 
 from db.engine import Database
-from db.models import TERMINAL_STATUSES, Event, Job, Run, utcnow
+from db.models import (
+    TERMINAL_STATUSES,
+    Evaluation,
+    Event,
+    GPFit,
+    Job,
+    JobLog,
+    Run,
+    Status,
+    utcnow,
+)
 
 DEFAULT_MAX_ATTEMPTS = 3
+# Job kinds whose product (a GP fit, an evaluation) is a row made when the job is queued.
+PRODUCT_KINDS = ("gp-fit", "evaluate")
 # Log lines kept on the job row (the rest is the worker's own business).
 LOG_TAIL_CHARS = 16_000
 
@@ -63,12 +75,55 @@ def _emit(session: Session, job_id: int) -> None:
 
 
 def _sync_run_status(session: Session, job_id: int) -> None:
-    """A training run's status follows its job's (one run, one training job)."""
-    job = session.get(Job, job_id)
-    if job is None or job.run_id is None or job.kind != "train":
+    """A training run's status follows its job's (one run, one training job).
+
+    Every change of a job's status goes through here, whichever path made it (a finish, a
+    cancel, a requeue after a missed heartbeat, a dead worker), so a run never stays
+    "running" behind a queued or failed job.
+    """
+    job = session.get(Job, job_id, populate_existing=True)
+    if job is None:
+        return
+    if job.kind in PRODUCT_KINDS:
+        # The fit or evaluation the job makes (its row exists from the moment it is queued).
+        for table in (GPFit, Evaluation):
+            session.execute(
+                update(table)
+                .where(table.job_id == job.id, table.status != job.status)
+                .values(status=job.status)
+            )
+    if job.run_id is None or job.kind != "train":
+        return
+    run_status = session.scalar(select(Run.status).where(Run.id == job.run_id))
+    if run_status is None or run_status == job.status:
         return
     session.execute(update(Run).where(Run.id == job.run_id).values(status=job.status))
-    session.add(Event(topic="run", run_id=job.run_id, job_id=job.id, data={"status": job.status}))
+    session.add(run_event(job.run_id, {"status": job.status}, job_id=job.id))
+
+
+def run_event(run_id: int, changed: dict[str, Any], job_id: int | None = None) -> Event:
+    """A `run` event: the run's id and what changed (field -> new value)."""
+    data = {"run_id": run_id, "changed": sorted(changed), **changed}
+    return Event(topic="run", run_id=run_id, job_id=job_id, data=data)
+
+
+def _end_attempt(session: Session, job_id: int, outcome: str, text: str | None = None) -> None:
+    """Keep the log of the attempt that just ended (each attempt's, not only the last)."""
+    job = session.get(Job, job_id, populate_existing=True)
+    if job is None:
+        return
+    serial = session.scalar(select(func.max(JobLog.attempt)).where(JobLog.job_id == job_id))
+    session.add(
+        JobLog(
+            job_id=job_id,
+            attempt=int(serial or 0) + 1,
+            worker_id=job.worker_id,
+            outcome=outcome,
+            text=(job.log_tail if text is None else text)[-LOG_TAIL_CHARS:],
+            ended_at=utcnow(),
+        )
+    )
+    session.flush()
 
 
 def enqueue(
@@ -89,7 +144,7 @@ def enqueue(
         max_attempts=max_attempts,
         after_job_id=after_job_id,
         run_id=run_id,
-        status="queued",
+        status=Status.QUEUED,
         progress=0.0,
         message="",
         attempts=0,
@@ -114,10 +169,12 @@ def claim(db: Database, worker_id: str, kinds: Sequence[str] | None = None) -> C
     candidate = aliased(Job)
     parent = aliased(Job)
     dependency_done = exists(
-        select(parent.id).where(parent.id == candidate.after_job_id, parent.status == "succeeded")
+        select(parent.id).where(
+            parent.id == candidate.after_job_id, parent.status == Status.SUCCEEDED
+        )
     )
     pick = select(candidate.id).where(
-        candidate.status == "queued",
+        candidate.status == Status.QUEUED,
         or_(candidate.after_job_id.is_(None), dependency_done),
     )
     if kinds is not None:
@@ -128,9 +185,9 @@ def claim(db: Database, worker_id: str, kinds: Sequence[str] | None = None) -> C
         with db.write() as s:
             row = s.execute(
                 update(Job)
-                .where(Job.id == pick.scalar_subquery(), Job.status == "queued")
+                .where(Job.id == pick.scalar_subquery(), Job.status == Status.QUEUED)
                 .values(
-                    status="running",
+                    status=Status.RUNNING,
                     worker_id=worker_id,
                     attempts=Job.attempts + 1,
                     heartbeat_at=now,
@@ -138,6 +195,7 @@ def claim(db: Database, worker_id: str, kinds: Sequence[str] | None = None) -> C
                     updated_at=now,
                     cancel_requested=False,
                     error="",
+                    log_tail="",
                 )
                 .returning(Job.id, Job.kind, Job.params, Job.attempts, Job.run_id)
             ).first()
@@ -161,7 +219,7 @@ def claim(db: Database, worker_id: str, kinds: Sequence[str] | None = None) -> C
 
 
 def _owned(job_id: int, worker_id: str) -> Any:
-    return (Job.id == job_id) & (Job.status == "running") & (Job.worker_id == worker_id)
+    return (Job.id == job_id) & (Job.status == Status.RUNNING) & (Job.worker_id == worker_id)
 
 
 def heartbeat(
@@ -220,17 +278,20 @@ def finish_in(
         "error": error[-LOG_TAIL_CHARS:],
         "cancel_requested": False,
     }
-    if status == "succeeded":
+    if status == Status.SUCCEEDED:
+        # Final: not the last progress report of the work ("step 61696/60000").
         values["progress"] = 1.0
+        values["message"] = "done"
     if result is not None:
         values["result"] = result
     if log_tail is not None:
         values["log_tail"] = log_tail[-LOG_TAIL_CHARS:]
-    done = session.execute(
-        update(Job).where(_owned(job_id, worker_id)).values(**values).returning(Job.id)
-    ).first()
-    if done is None:
+    if not is_owned(session, job_id, worker_id):
         return False
+    if log_tail is not None:
+        session.execute(update(Job).where(Job.id == job_id).values(log_tail=values["log_tail"]))
+    _end_attempt(session, job_id, status)
+    session.execute(update(Job).where(_owned(job_id, worker_id)).values(**values))
     _emit(session, job_id)
     _sync_run_status(session, job_id)
     return True
@@ -256,23 +317,80 @@ def release(
     db: Database, job_id: int, worker_id: str, reason: str, log_tail: str | None = None
 ) -> bool:
     """Give an owned job back to the queue (clean shutdown): it does not use up an attempt."""
-    values: dict[str, Any] = {
-        "status": "queued",
-        "worker_id": None,
-        "attempts": Job.attempts - 1,
-        "message": reason,
-    }
-    if log_tail is not None:
-        values["log_tail"] = log_tail[-LOG_TAIL_CHARS:]
     with db.write() as s:
-        done = s.execute(
-            update(Job).where(_owned(job_id, worker_id)).values(**values).returning(Job.id)
-        ).first()
-        if done is None:
+        if not is_owned(s, job_id, worker_id):
             return False
+        _end_attempt(s, job_id, "released", None if log_tail is None else log_tail)
+        values: dict[str, Any] = {
+            "status": Status.QUEUED,
+            "worker_id": None,
+            "attempts": Job.attempts - 1,
+            "message": reason,
+        }
+        if log_tail is not None:
+            values["log_tail"] = log_tail[-LOG_TAIL_CHARS:]
+        s.execute(update(Job).where(Job.id == job_id).values(**values))
         _emit(s, job_id)
         _sync_run_status(s, job_id)
         return True
+
+
+def _lost(session: Session, job: Job, reason: str) -> None:
+    """A running job whose worker died: the attempt is used up (a job that kills its worker
+    must not be retried forever); requeued while attempts remain, else failed."""
+    _end_attempt(session, job.id, "lost")
+    job.worker_id = None
+    if job.attempts < job.max_attempts:
+        job.status = Status.QUEUED
+        job.message = f"{reason}; requeued"
+    else:
+        job.status = Status.FAILED
+        job.error = f"{reason}; gave up after {job.attempts} attempts"
+        job.finished_at = utcnow()
+    session.flush()
+    session.add(job_event(job))
+    _sync_run_status(session, job.id)
+
+
+def requeue_lost(db: Database, job_id: int, worker_id: str, reason: str) -> str:
+    """The worker of `job_id` died (a Ray task, a killed process): requeue or fail it.
+
+    Returns the job's new status, or "gone" if the worker no longer owned it.
+    """
+    with db.write() as s:
+        job = s.scalar(select(Job).where(_owned(job_id, worker_id)))
+        if job is None:
+            return "gone"  # already finished (e.g. a hard cancel) or taken over
+        _lost(s, job, reason)
+        return job.status
+
+
+def release_workers(
+    db: Database, worker_ids: Sequence[str], reason: str, *, crashed: bool
+) -> list[int]:
+    """The running jobs of these workers, which have ended: ids of the jobs changed.
+
+    `crashed`: the workers died (killed, out of memory) and each attempt counts, as in
+    `requeue_lost`. Otherwise they were stopped on purpose (the pool's shutdown) and the
+    jobs go back to the queue without using an attempt, as in `release`.
+    """
+    if not worker_ids:
+        return []
+    with db.write() as s:
+        jobs = s.scalars(
+            select(Job).where(Job.status == Status.RUNNING, Job.worker_id.in_(list(worker_ids)))
+        ).all()
+        for job in jobs:
+            if crashed:
+                _lost(s, job, reason)
+                continue
+            _end_attempt(s, job.id, "released")
+            job.status, job.worker_id, job.message = Status.QUEUED, None, reason
+            job.attempts = max(job.attempts - 1, 0)
+            s.flush()
+            s.add(job_event(job))
+            _sync_run_status(s, job.id)
+        return [j.id for j in jobs]
 
 
 def request_cancel(session: Session, job_id: int) -> Job:
@@ -282,8 +400,8 @@ def request_cancel(session: Session, job_id: int) -> Job:
         raise LookupError(f"job {job_id} not found")
     if job.status in TERMINAL_STATUSES:
         raise JobStateError(f"job {job_id} is already {job.status}")
-    if job.status == "queued":
-        job.status = "cancelled"
+    if job.status == Status.QUEUED:
+        job.status = Status.CANCELLED
         job.finished_at = utcnow()
     else:
         job.cancel_requested = True
@@ -298,11 +416,11 @@ def retry(session: Session, job_id: int, extra_attempts: int = DEFAULT_MAX_ATTEM
     job = session.get(Job, job_id)
     if job is None:
         raise LookupError(f"job {job_id} not found")
-    if job.status not in ("failed", "cancelled"):
+    if job.status not in (Status.FAILED, Status.CANCELLED):
         raise JobStateError(
             f"only failed or cancelled jobs can be retried; job {job_id} is {job.status}"
         )
-    job.status = "queued"
+    job.status = Status.QUEUED
     job.worker_id = None
     job.error = ""
     job.progress = 0.0
@@ -324,33 +442,26 @@ def requeue_stale(db: Database, timeout_s: float) -> dict[str, list[int]]:
     out: dict[str, list[int]] = {"requeued": [], "failed": []}
     with db.write() as s:
         stale = s.scalars(
-            select(Job).where(Job.status == "running", Job.heartbeat_at < cutoff)
+            select(Job).where(Job.status == Status.RUNNING, Job.heartbeat_at < cutoff)
         ).all()
         for job in stale:
-            lost = f"worker {job.worker_id} stopped heartbeating (attempt {job.attempts})"
-            job.worker_id = None
-            if job.attempts < job.max_attempts:
-                job.status = "queued"
-                job.message = lost + "; requeued"
-                out["requeued"].append(job.id)
-            else:
-                job.status = "failed"
-                job.error = lost + f"; gave up after {job.attempts} attempts"
-                job.finished_at = utcnow()
-                out["failed"].append(job.id)
+            _lost(s, job, f"worker {job.worker_id} stopped heartbeating (attempt {job.attempts})")
+            out["requeued" if job.status == Status.QUEUED else "failed"].append(job.id)
         parent = aliased(Job)
         orphans = s.scalars(
             select(Job)
             .join(parent, parent.id == Job.after_job_id)
-            .where(Job.status == "queued", parent.status.in_(("failed", "cancelled")))
+            .where(
+                Job.status == Status.QUEUED, parent.status.in_((Status.FAILED, Status.CANCELLED))
+            )
         ).all()
         for job in orphans:
-            job.status = "failed"
+            job.status = Status.FAILED
             job.error = f"dependency job {job.after_job_id} did not succeed"
             job.finished_at = utcnow()
             out["failed"].append(job.id)
         s.flush()
-        for job in [*stale, *orphans]:
+        for job in orphans:
             s.add(job_event(job))
             _sync_run_status(s, job.id)
     return out

@@ -8,10 +8,11 @@ from __future__ import annotations
 
 import io
 from collections.abc import Sequence
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from sqlalchemy import select
+from sqlalchemy import Select, select
 from sqlalchemy.orm import Session
 
 from db.models import Drive, Driver, Layout, Track
@@ -87,8 +88,10 @@ def save_drive(
     length_m: float | None = None,
     run_id: int | None = None,
     evaluation_id: int | None = None,
+    content_sha256: str | None = None,
 ) -> Drive:
-    """Store one drive record inside the caller's transaction."""
+    """Store one drive record inside the caller's transaction (`content_sha256`: of the
+    uploaded file it came from)."""
     if length_m is None:
         length_m = track_length(record.track)
     layout = get_or_create_layout(
@@ -112,6 +115,7 @@ def save_drive(
         meta=dict(record.meta),
         run_id=run_id,
         evaluation_id=evaluation_id,
+        content_sha256=content_sha256,
     )
     session.add(row)
     session.flush()
@@ -142,6 +146,48 @@ def load_drives(session: Session, drive_ids: Sequence[int]) -> list[DriveRecord]
     return [load_drive(session, d) for d in rows]
 
 
+@dataclass(frozen=True)
+class DriveFilter:
+    """Which drives: every field given must match (the API's query and the jobs' both)."""
+
+    track: str | None = None
+    layout: str | None = None
+    driver: str | None = None
+    driver_id: int | None = None
+    source: str | None = None
+    round: int | None = None
+    practice: bool | None = None  # None: both
+    run_id: int | None = None
+
+
+def drive_query(f: DriveFilter, *columns: Any) -> Select[Any]:
+    """`select(Drive, *columns)` over drives joined to their driver, layout and track,
+    narrowed by `f` (columns: e.g. `Driver.name, Track.name` for an answer)."""
+    q = (
+        select(Drive, *columns)
+        .join(Driver, Driver.id == Drive.driver_id)
+        .join(Layout, Layout.id == Drive.layout_id)
+        .join(Track, Track.id == Layout.track_id)
+    )
+    if f.track is not None:
+        q = q.where(Track.name == f.track)
+    if f.layout is not None:
+        q = q.where(Layout.name == f.layout)
+    if f.driver is not None:
+        q = q.where(Driver.name == f.driver)
+    if f.driver_id is not None:
+        q = q.where(Drive.driver_id == f.driver_id)
+    if f.source is not None:
+        q = q.where(Drive.source == f.source)
+    if f.round is not None:
+        q = q.where(Drive.round == f.round)
+    if f.practice is not None:
+        q = q.where(Drive.practice.is_(f.practice))
+    if f.run_id is not None:
+        q = q.where(Drive.run_id == f.run_id)
+    return q
+
+
 def find_drives(
     session: Session,
     *,
@@ -151,16 +197,11 @@ def find_drives(
     source: str | None = None,
     include_practice: bool = False,
 ) -> list[Drive]:
-    q = select(Drive).join(Layout, Layout.id == Drive.layout_id).join(Track)
-    q = q.join(Driver, Driver.id == Drive.driver_id)
-    if track is not None:
-        q = q.where(Track.name == track)
-    if layout is not None:
-        q = q.where(Layout.name == layout)
-    if driver is not None:
-        q = q.where(Driver.name == driver)
-    if source is not None:
-        q = q.where(Drive.source == source)
-    if not include_practice:
-        q = q.where(Drive.practice.is_(False))
-    return list(session.scalars(q.order_by(Drive.id)))
+    f = DriveFilter(
+        track=track,
+        layout=layout,
+        driver=driver,
+        source=source,
+        practice=None if include_practice else False,
+    )
+    return list(session.scalars(drive_query(f).order_by(Drive.id)))

@@ -19,7 +19,7 @@ from fastapi.sse import EventSourceResponse, ServerSentEvent
 from sqlalchemy import func, select
 
 from backend.auth import require_admin_or_query
-from backend.errors import field_error
+from backend.errors import field_error, responses
 from backend.schemas import MAX_ID
 from db.engine import Database
 from db.models import Event
@@ -50,39 +50,57 @@ def _newest(db: Database) -> int:
         return int(s.scalar(select(func.max(Event.id))) or 0)
 
 
+async def start_cursor(
+    request: Request,
+    since: Annotated[
+        int | None, Query(ge=0, le=MAX_ID, description="replay events after this id")
+    ] = None,
+    last_event_id: Annotated[
+        str | None,
+        Header(max_length=32, description="an event id (browsers send it on reconnect)"),
+    ] = None,
+) -> int:
+    """The id after which the stream starts. A dependency, so that a bad one is a 422
+    before the response starts, not a stream broken halfway through its first chunk."""
+    value = (last_event_id or "").strip()
+    if value:
+        if not value.isdigit() or int(value) > MAX_ID:
+            raise field_error(
+                ["header", "last-event-id"], "must be an event id (a whole number)", value
+            )
+        return int(value)
+    if since is not None:
+        return since
+    # No id (or an empty one): only events from now on.
+    return await anyio.to_thread.run_sync(_newest, request.app.state.db)
+
+
 @router.get(
     "/events",
     response_class=EventSourceResponse,
     dependencies=[Depends(require_admin_or_query)],
+    responses=responses(401, 403),
 )
 async def events(
     request: Request,
+    cursor: Annotated[int, Depends(start_cursor)],
     job_id: Annotated[int | None, Query(ge=1, le=MAX_ID)] = None,
     run_id: Annotated[int | None, Query(ge=1, le=MAX_ID)] = None,
     topic: Annotated[list[Topic] | None, Query()] = None,
-    since: Annotated[
-        int | None, Query(ge=0, le=MAX_ID, description="replay events after this id")
-    ] = None,
-    last_event_id: Annotated[str | None, Header(max_length=32)] = None,
     duration_s: Annotated[
         float | None, Query(gt=0, le=86_400, description="close the stream after this long")
     ] = None,
 ) -> AsyncIterator[ServerSentEvent]:
-    """Stream of `job`, `metrics` and `run` events; without an id, only new ones."""
+    """Stream of `job`, `metrics` and `run` events; without an id, only new ones.
+
+    A `run` event carries the run's id and what changed (`changed`: the field names, and
+    each field's new value).
+    """
     db: Database = request.app.state.db
     # A threading.Event: the server sets it from its signal handler, before it waits for
     # open streams to end, so Ctrl-C does not hang on subscribers.
     stopping: threading.Event = request.app.state.stopping
     poll_s: float = request.app.state.settings.sse_poll_s
-    if last_event_id is not None:
-        try:
-            cursor = int(last_event_id)
-        except ValueError:
-            raise field_error(["header", "last-event-id"], "must be an event id") from None
-    elif since is not None:
-        cursor = since
-    else:
-        cursor = await anyio.to_thread.run_sync(_newest, db)
     topics = list(topic) if topic else None
     deadline = None if duration_s is None else anyio.current_time() + duration_s
 

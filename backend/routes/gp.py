@@ -4,13 +4,16 @@ from functools import lru_cache
 from typing import Annotated
 
 import numpy as np
-from fastapi import APIRouter, Query
+from fastapi import APIRouter, Query, Response
+from sqlalchemy import select
 
-from backend.crud import create_job
+from backend.crud import create_job, product_of
 from backend.deps import SessionDep, TxDep
-from backend.errors import not_found
-from backend.schemas import MAX_ID, Band, GPBands, GPFitOut, GPSamples, JobOut, Page, PathId
-from db.models import GPFit
+from backend.errors import conflict, not_found, responses
+from backend.pagination import Limit, Offset, page
+from backend.schemas import MAX_ID, Band, GPBands, GPFitOut, GPSamples, Page, PathId
+from db.models import GPFit, Status
+from workers.jobs.params import GPFitParams
 
 router = APIRouter(tags=["gp"])
 
@@ -26,8 +29,16 @@ def _models(fit_id: int, d_blob: bytes, v_blob: bytes) -> tuple[object, object]:
 def _get(session: SessionDep, fit_id: int) -> GPFit:
     fit = session.get(GPFit, fit_id)
     if fit is None:
-        raise not_found("GP fit", fit_id)
+        raise not_found("GP fit", fit_id, ["path", "fit_id"])
     return fit
+
+
+def _fitted(session: SessionDep, fit_id: int) -> tuple[GPFit, object, object]:
+    fit = _get(session, fit_id)
+    if fit.status != Status.SUCCEEDED or fit.d_model is None or fit.v_model is None:
+        raise conflict(f"GP fit {fit_id} is {fit.status}: it has no models yet", ["path", "fit_id"])
+    d, v = _models(fit.id, fit.d_model, fit.v_model)
+    return fit, d, v
 
 
 def _band(gp: object, idx: np.ndarray) -> Band:
@@ -48,27 +59,34 @@ def list_fits(
     session: SessionDep,
     driver_id: Annotated[int | None, Query(ge=1, le=MAX_ID)] = None,
     source: Annotated[str | None, Query(max_length=16)] = None,
-    limit: Annotated[int, Query(ge=1, le=1000)] = 100,
-    offset: Annotated[int, Query(ge=0, le=MAX_ID)] = 0,
+    status: Status | None = None,
+    limit: Limit = 100,
+    offset: Offset = 0,
 ) -> Page[GPFitOut]:
-    from sqlalchemy import func, select
-
     q = select(GPFit)
     if driver_id is not None:
         q = q.where(GPFit.driver_id == driver_id)
     if source is not None:
         q = q.where(GPFit.source == source)
-    total = session.scalar(select(func.count()).select_from(q.subquery())) or 0
-    rows = session.scalars(q.order_by(GPFit.id.desc()).limit(limit).offset(offset)).all()
-    return Page(
-        items=[GPFitOut.model_validate(r) for r in rows], total=total, limit=limit, offset=offset
-    )
+    if status is not None:
+        q = q.where(GPFit.status == status)
+    return page(session, q.order_by(GPFit.id.desc()), GPFitOut.model_validate, limit, offset)
 
 
-@router.post("/gp-fits", status_code=202, response_model=JobOut)
-def queue_fit(session: TxDep, params: dict[str, object]) -> JobOut:
-    """Queue a GP fit (parameters of the `gp-fit` job kind); the fit appears when it is done."""
-    return JobOut.model_validate(create_job(session, "gp-fit", dict(params)))
+@router.post(
+    "/gp-fits",
+    status_code=202,
+    response_model=GPFitOut,
+    responses={202: {"headers": {"Location": {"schema": {"type": "string"}}}}},
+)
+def queue_fit(session: TxDep, response: Response, params: GPFitParams) -> GPFitOut:
+    """Queue a GP fit. The answer is the fit itself (status `queued`, its `job_id`), at
+    `Location`; its models are there once its job has succeeded."""
+    job = create_job(session, "gp-fit", params.model_dump(mode="json"), loc=["body"])
+    fit = product_of(session, job)
+    assert fit is not None
+    response.headers["Location"] = f"/api/gp-fits/{fit.id}"
+    return GPFitOut.model_validate(fit)
 
 
 @router.get("/gp-fits/{fit_id}", response_model=GPFitOut)
@@ -76,15 +94,14 @@ def get_fit(session: SessionDep, fit_id: PathId) -> GPFitOut:
     return GPFitOut.model_validate(_get(session, fit_id))
 
 
-@router.get("/gp-fits/{fit_id}/bands", response_model=GPBands)
+@router.get("/gp-fits/{fit_id}/bands", response_model=GPBands, responses=responses(409))
 def bands(
     session: SessionDep,
     fit_id: PathId,
     points: Annotated[int, Query(ge=2, le=20_000)] = 1000,
 ) -> GPBands:
     """Mean and 99 % band of D(s) and V(s) on (at most) `points` stations of the grid."""
-    fit = _get(session, fit_id)
-    d, v = _models(fit.id, fit.d_model, fit.v_model)
+    fit, d, v = _fitted(session, fit_id)
     idx = _grid_index(len(d.grid_s_m_), points)  # type: ignore[attr-defined]
     return GPBands(
         id=fit.id,
@@ -95,7 +112,7 @@ def bands(
     )
 
 
-@router.get("/gp-fits/{fit_id}/samples", response_model=GPSamples)
+@router.get("/gp-fits/{fit_id}/samples", response_model=GPSamples, responses=responses(409))
 def samples(
     session: SessionDep,
     fit_id: PathId,
@@ -104,8 +121,7 @@ def samples(
     points: Annotated[int, Query(ge=2, le=20_000)] = 1000,
 ) -> GPSamples:
     """Bounded sample paths (each inside the 99 % band), thinned to `points` stations."""
-    fit = _get(session, fit_id)
-    d, v = _models(fit.id, fit.d_model, fit.v_model)
+    fit, d, v = _fitted(session, fit_id)
     idx = _grid_index(len(d.grid_s_m_), points)  # type: ignore[attr-defined]
     dp = d.sample_paths(n=n, seed=seed)  # type: ignore[attr-defined]
     vp = v.sample_paths(n=n, seed=seed + 1)  # type: ignore[attr-defined]

@@ -99,8 +99,10 @@ def test_422_names_the_field(client: TestClient) -> None:
     assert r.json()["detail"][0]["loc"] == ["body", "config", "track"]
     assert "atlantis" in r.json()["detail"][0]["msg"]
     r = client.post("/api/jobs", json={"kind": "demos", "params": {"participants": 0}})
+    # The job kind names its parameter schema (a discriminated union).
     assert r.status_code == 422 and r.json()["detail"][0]["loc"] == [
         "body",
+        "demos",
         "params",
         "participants",
     ]

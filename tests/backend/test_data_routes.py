@@ -57,17 +57,28 @@ def test_gp_fit_job_then_bands_and_samples(
         "/api/drives/csv", content=csv_text, headers={"Content-Type": "text/csv"}
     ).json()["drives"]
     bad = client.post("/api/gp-fits", json={"driver": "x", "track": "nowhere"})
-    assert bad.status_code == 422 and bad.json()["detail"][0]["loc"] == ["body", "params", "track"]
-    job = client.post("/api/gp-fits", json={"driver": drives[0]["driver"]})
-    assert job.status_code == 202, job.text
+    assert bad.status_code == 422 and bad.json()["detail"][0]["loc"] == ["body", "track"]
+    # 202: the fit itself (queued), its job, and where to find it.
+    queued = client.post("/api/gp-fits", json={"driver": drives[0]["driver"]})
+    assert queued.status_code == 202, queued.text
+    fit_id, job_id = queued.json()["id"], queued.json()["job_id"]
+    assert queued.headers["location"] == f"/api/gp-fits/{fit_id}"
+    assert client.get(f"/api/gp-fits/{fit_id}").json()["status"] == "queued"
+    early = client.get(f"/api/gp-fits/{fit_id}/bands")
+    assert early.status_code == 409 and early.json()["detail"][0]["type"] == "conflict"
     db = open_database(settings.db_url, migrate=False)
     worker_loop(db, "w", threading.Event(), WorkerSettings(exit_when_idle=True, poll_s=0.05))
     db.dispose()
-    done = client.get(f"/api/jobs/{job.json()['id']}").json()
+    done = client.get(f"/api/jobs/{job_id}").json()
     assert done["status"] == "succeeded", done["error"]
-    fit_id = done["result"]["gp_fit_id"]
-    fit = client.get(f"/api/gp-fits/{fit_id}").json()
+    assert done["result"]["gp_fit_id"] == fit_id
+    assert done["progress"] == 1.0 and done["message"] == "done"
+    fit = client.get(queued.headers["location"]).json()
+    assert fit["status"] == "succeeded" and fit["track_length_m"] > 0
     assert sorted(fit["drive_ids"]) == sorted(d["id"] for d in drives)
+    # A drive the fit is made from cannot go while the fit is there.
+    gone = client.delete(f"/api/drives/{drives[0]['id']}")
+    assert gone.status_code == 409 and str(fit_id) in gone.json()["detail"][0]["msg"]
     bands = client.get(f"/api/gp-fits/{fit_id}/bands", params={"points": 200}).json()
     assert len(bands["s_m"]) == 200 and bands["z"] == pytest.approx(2.576, abs=1e-3)
     lo, hi = np.array(bands["V"]["lower"]), np.array(bands["V"]["upper"])

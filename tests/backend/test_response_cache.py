@@ -6,7 +6,7 @@ import asyncio
 
 import pytest
 
-from backend.response_cache import Body, VersionedCache
+from backend.response_cache import Body, VersionedCache, etag_matches
 
 
 def test_concurrent_misses_build_once_and_a_newer_version_rebuilds() -> None:
@@ -101,10 +101,40 @@ def test_it_stays_within_its_bounds() -> None:
     asyncio.run(main())
 
 
-def test_etags_differ_by_key_version_and_process() -> None:
-    a, b = VersionedCache(), VersionedCache()
-    tag = a.etag("m", Body(3, b""), "key")
-    assert tag is not None and tag.startswith('"m3-')
-    assert tag != a.etag("m", Body(4, b""), "key") != a.etag("m", Body(3, b""), "other")
-    assert tag != b.etag("m", Body(3, b""), "key")  # another server process
+def test_etags_are_a_function_of_the_data_alone() -> None:
+    # Two caches with one salt: two API processes serving one database.
+    a, b = VersionedCache(salt=7), VersionedCache(salt=7)
+    tag = a.etag("m", Body(3, b""), ("key", 1))
+    assert tag is not None and tag.startswith('W/"m3-7-')
+    assert tag == b.etag("m", Body(3, b""), ("key", 1))
+    assert tag != a.etag("m", Body(4, b""), ("key", 1)) != a.etag("m", Body(3, b""), "other")
+    assert tag != VersionedCache(salt=8).etag("m", Body(3, b""), ("key", 1))  # another database
     assert a.etag("m", Body(None, b""), "key") is None
+
+
+def test_etag_is_the_same_in_another_interpreter() -> None:
+    # `hash()` of a string differs between processes; the tag must not.
+    import subprocess
+    import sys
+
+    code = (
+        "from backend.response_cache import VersionedCache, Body;"
+        "print(VersionedCache(salt=7).etag('r', Body(3, b''), ('runs', 'x', None)))"
+    )
+    tags = {
+        subprocess.run(
+            [sys.executable, "-c", code], capture_output=True, text=True, check=True
+        ).stdout
+        for _ in range(2)
+    }
+    assert len(tags) == 1
+
+
+def test_if_none_match_takes_weak_tags_lists_and_star() -> None:
+    tag = 'W/"r3-7-abc"'
+    assert etag_matches(tag, tag)
+    assert etag_matches('"r3-7-abc"', tag)  # weak comparison
+    assert etag_matches('"x", W/"r3-7-abc" , "y"', tag)
+    assert etag_matches("*", tag)
+    assert not etag_matches('"r4-7-abc"', tag)
+    assert not etag_matches(None, tag) and not etag_matches("", tag)

@@ -2,12 +2,22 @@ from __future__ import annotations
 
 from alembic.autogenerate import compare_metadata
 from alembic.runtime.migration import MigrationContext
-from sqlalchemy import text
+from sqlalchemy import Connection, text
 
 from db import open_database, revisions
 from db.engine import make_engine
 from db.migrate import current_revision, head_revision, upgrade
 from db.models import Base
+
+
+def _triggers(conn: Connection) -> set[str]:
+    """Names of the triggers in the database (not part of the models: compare_metadata cannot
+    see them)."""
+    if conn.dialect.name == "postgresql":
+        sql = "SELECT tgname FROM pg_trigger WHERE NOT tgisinternal"
+    else:
+        sql = "SELECT name FROM sqlite_master WHERE type = 'trigger'"
+    return set(conn.execute(text(sql)).scalars())
 
 
 def test_head_schema_matches_models(db_url: str) -> None:
@@ -17,14 +27,13 @@ def test_head_schema_matches_models(db_url: str) -> None:
         with database.engine.connect() as conn:
             mc = MigrationContext.configure(conn, opts={"compare_type": True})
             assert compare_metadata(mc, Base.metadata) == []
-            # Not part of the models, so compare_metadata cannot see them.
-            triggers = conn.execute(text("SELECT name FROM sqlite_master WHERE type = 'trigger'"))
-            assert set(revisions.TRIGGER_NAMES) <= set(triggers.scalars())
+            assert set(revisions.TRIGGER_NAMES) <= _triggers(conn)
     finally:
         database.dispose()
 
 
-def test_upgrade_from_first_schema_keeps_data(db_url: str) -> None:
+def test_upgrade_from_first_schema_keeps_data(blank_db_url: str) -> None:
+    db_url = blank_db_url
     engine = make_engine(db_url)
     upgrade(engine, "0001")
     now = "2026-01-01 00:00:00"
@@ -34,7 +43,7 @@ def test_upgrade_from_first_schema_keeps_data(db_url: str) -> None:
                 "INSERT INTO jobs (id, kind, params, status, priority, progress, message,"
                 " attempts, max_attempts, cancel_requested, error, result, created_at,"
                 " updated_at) VALUES (1, 'train', '{\"run_id\": 1}', 'succeeded', 0, 1.0, '',"
-                " 1, 3, 0, '', '{}', :t, :t)"
+                " 1, 3, FALSE, '', '{}', :t, :t)"
             ),
             {"t": now},
         )
@@ -59,6 +68,12 @@ def test_upgrade_from_first_schema_keeps_data(db_url: str) -> None:
                 " (1, 20, 'loss', 0.25)"
             )
         )
+        if c.dialect.name == "postgresql":
+            # Rows written with explicit ids leave the id sequences behind.
+            for table in ("jobs", "experiments", "runs"):
+                c.execute(
+                    text(f"SELECT setval(pg_get_serial_sequence('{table}', 'id'), 1)")
+                )
     upgrade(engine)
     assert current_revision(engine) == head_revision()
     with engine.connect() as c:
@@ -68,9 +83,9 @@ def test_upgrade_from_first_schema_keeps_data(db_url: str) -> None:
         ]
         assert c.execute(text("SELECT job_id, seed FROM runs")).all() == [(1, 3)]
         assert c.execute(text("SELECT count(*) FROM metrics")).scalar() == 2
-        assert c.execute(text("PRAGMA integrity_check")).scalar() == "ok"
-        triggers = c.execute(text("SELECT name FROM sqlite_master WHERE type = 'trigger'"))
-        assert set(revisions.TRIGGER_NAMES) <= set(triggers.scalars())
+        if c.dialect.name == "sqlite":
+            assert c.execute(text("PRAGMA integrity_check")).scalar() == "ok"
+        assert set(revisions.TRIGGER_NAMES) <= _triggers(c)
     engine.dispose()
     # And the upgraded database works through the models.
     database = open_database(db_url)

@@ -15,7 +15,7 @@ def expert() -> SyntheticRounds:
 
 @pytest.fixture(scope="session")
 def expert_fit(expert: SyntheticRounds) -> DriverGP:
-    return DriverGP(expert.track_length_m).fit_arrays(
+    return DriverGP(expert.track_length_m, noise="homoscedastic").fit_arrays(
         expert.s_m, expert.D_m, expert.V_kmh, expert.round_ids
     )
 

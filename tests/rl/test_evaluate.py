@@ -7,7 +7,8 @@ import pytest
 
 from tests.rl.fake_env import LAP_M, FakeBatchedEnv, toy_reference
 from workers.rewards import DrivingReward, RewardConfig
-from workers.rl.evaluate import band_measures, evaluate_policy, round_ids
+from workers.pipeline.evaluation import band_measures, evaluate_policy
+from workers.rl.evaluate import round_ids
 from workers.rl.networks import MDNActorCritic
 
 
@@ -34,7 +35,8 @@ def test_round_ids_split_at_the_lap_seam_and_attempts() -> None:
 
 
 def test_deterministic_drive_counts_rounds() -> None:
-    torch = pytest.importorskip("torch")
+    import torch
+
     torch.manual_seed(0)
     policy = MDNActorCritic(hidden_sizes=(16, 16))
     with torch.no_grad():  # drive straight at constant speed: steering 0, torque 0

@@ -8,10 +8,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-sim = pytest.importorskip("workers.sim")
-
-from workers.cli.main import main  # noqa: E402
-from workers.rewards import HumanReference  # noqa: E402
+import workers.sim as sim
+from workers.cli.main import main
+from workers.rewards import HumanReference
 
 
 def flat_reference(path: Path, d_m: float = 3.0, v_kmh: float = 70.0) -> Path:
@@ -55,7 +54,7 @@ def test_cli_train_on_the_simulator(trained: Path) -> None:
 def test_cli_evaluate_json_and_png(trained: Path, capsys: pytest.CaptureFixture[str]) -> None:
     ckpt = trained / "checkpoints" / "last.pt"
     png = trained / "cmp.png"
-    rc = main(["evaluate", str(ckpt), "--rounds", "1", "--json", "--png", str(png)])
+    rc = main(["evaluate", str(ckpt), "--rounds", "1", "--json", "--out", str(png)])
     assert rc == 0
     out = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     for key in ("rounds_completed", "collisions", "D_in_band", "V_in_band", "speed_bias_kmh"):
@@ -113,14 +112,20 @@ def test_cli_resume_continues_the_step_count(trained: Path, tmp_path: Path) -> N
     assert rows[0]["update"] == 3 and rows[-1]["global_step"] == 1536
 
 
-def test_evaluate_pretrained(capsys: pytest.CaptureFixture[str]) -> None:
+def test_evaluate_pretrained_reproduces_its_benchmark() -> None:
+    """The shipped agent, driven as the benchmark drove it at the end (deterministic, from
+    the start line), gives the numbers recorded beside it in bench.json."""
     from workers.cli.evaluate import PRETRAINED
+    from workers.pipeline.evaluation import evaluate_checkpoint
 
-    if not PRETRAINED.is_file():
-        pytest.skip("no pretrained agent shipped yet")
-    assert main(["evaluate", "--pretrained", "--rounds", "1", "--json"]) == 0
-    out = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
-    assert {"rounds_completed", "collisions", "D_in_band", "V_in_band"} <= set(out)
+    recorded = json.loads((PRETRAINED.parent / "bench.json").read_text())["final"]
+    det = recorded["deterministic"]
+    rounds = int(det["rounds_completed"])
+    res = evaluate_checkpoint(PRETRAINED, rounds, "deterministic", fit_gp=False).result
+    assert res.rounds_completed == rounds and res.collisions == det["collisions"]
+    assert res.steps == det["steps"] and res.end_reasons == det["end_reasons"]
+    for key in ("D_in_band", "V_in_band", "speed_bias_kmh", "D_mae_m"):
+        assert getattr(res, key) == pytest.approx(det[key], abs=1e-6), key
 
 
 @pytest.mark.slow

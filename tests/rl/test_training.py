@@ -10,9 +10,10 @@ import pytest
 import torch
 
 from tests.rl.conftest import make_toy_trainer, small_config
+from workers.rl.callbacks import Callback, EvalCallback, FunctionCallback, TimeBudget
 from workers.rl.checkpoint import load_checkpoint, load_policy
 from workers.rl.metrics import read_metrics
-from workers.rl.train import train
+from workers.rl.train import LAST_CHECKPOINT, train
 
 REQUIRED = (
     "charts/episodic_return", "charts/episodic_length", "charts/rounds_completed",
@@ -28,13 +29,12 @@ def test_train_writes_metrics_checkpoint_and_summary(tmp_path: Path) -> None:
     cfg = small_config(total_steps=300)
     seen: list[dict] = []
     progress: list[tuple[int, int]] = []
-    summary = train(
-        cfg,
-        tmp_path,
-        trainer=make_toy_trainer(cfg, tmp_path),
-        on_metrics=seen.append,
-        progress=lambda done, total: progress.append((done, total)),
-    )
+
+    def on_update(trainer, row: dict) -> None:
+        seen.append(row)
+        progress.append((trainer.global_step, trainer.config.total_steps))
+
+    summary = train(make_toy_trainer(cfg, tmp_path), [FunctionCallback(on_update=on_update)])
     rows = read_metrics(tmp_path / "metrics.jsonl")
     assert len(rows) == len(seen) == summary["updates"] >= 4
     for key in REQUIRED:
@@ -49,9 +49,79 @@ def test_train_writes_metrics_checkpoint_and_summary(tmp_path: Path) -> None:
 def test_should_stop_saves_and_returns(tmp_path: Path) -> None:
     cfg = small_config(total_steps=10_000)
     calls = iter([False, False, True])
-    summary = train(cfg, tmp_path, trainer=make_toy_trainer(cfg, tmp_path),
-                    should_stop=lambda: next(calls))  # fmt: skip
+    saved: list[tuple[int, Path]] = []
+    callback = FunctionCallback(
+        should_stop=lambda _t: next(calls),
+        on_checkpoint=lambda t, path: saved.append((t.update, path)),
+    )
+    summary = train(make_toy_trainer(cfg, tmp_path), [callback])
     assert not summary["finished"] and summary["updates"] == 2
+    # The stop wrote last.pt once, and the callback heard of it.
+    assert saved == [(2, tmp_path / LAST_CHECKPOINT)]
+    assert load_checkpoint(tmp_path / LAST_CHECKPOINT)["update"] == 2
+
+
+class _Recorder(Callback):
+    def __init__(self) -> None:
+        self.events: list[tuple[str, int]] = []
+
+    def on_training_start(self, trainer) -> None:
+        self.events.append(("start", trainer.update))
+
+    def on_update(self, trainer, row) -> None:
+        self.events.append(("update", row["update"]))
+
+    def on_checkpoint(self, trainer, path) -> None:
+        self.events.append(("checkpoint", trainer.update))
+
+    def on_training_end(self, trainer) -> None:
+        self.events.append(("end", trainer.update))
+
+
+def test_callbacks_hear_updates_checkpoints_and_the_end_in_order(tmp_path: Path) -> None:
+    cfg = small_config(
+        total_steps=5 * 64, dynamic_batch=False, checkpoint_every_updates=2,
+        update_on_completed_rounds=False,
+    )  # fmt: skip
+    rec = _Recorder()
+    train(make_toy_trainer(cfg, tmp_path), [rec])
+    ev = rec.events
+    assert ev[0] == ("start", 0) and ev[-1] == ("end", 5)
+    assert [e for e in ev if e[0] == "update"] == [("update", k) for k in range(1, 6)]
+    # every second update, and the final save at update 5 (not at a checkpoint boundary)
+    assert [e for e in ev if e[0] == "checkpoint"] == [("checkpoint", 2), ("checkpoint", 4),
+                                                       ("checkpoint", 5)]  # fmt: skip
+    assert ev.index(("checkpoint", 2)) == ev.index(("update", 2)) + 1
+
+
+def test_eval_callback_runs_every_n_updates_and_restores_training_mode(tmp_path: Path) -> None:
+    cfg = small_config(total_steps=6 * 64, dynamic_batch=False, update_on_completed_rounds=False)
+    seen: list[tuple[int, bool]] = []
+
+    def evaluate(trainer) -> dict:
+        trainer.policy.eval()
+        seen.append((trainer.update, trainer.policy.training))
+        return {"update": trainer.update}
+
+    cb = EvalCallback(evaluate, every_updates=2)
+    trainer = make_toy_trainer(cfg, tmp_path)
+    train(trainer, [cb])
+    assert seen == [(2, False), (4, False), (6, False)]
+    assert cb.points == [{"update": 2}, {"update": 4}, {"update": 6}]
+    assert trainer.policy.training
+    with pytest.raises(ValueError, match="every_minutes or every_updates"):
+        EvalCallback(evaluate)
+
+
+def test_time_budget_stops_on_training_time(tmp_path: Path) -> None:
+    cfg = small_config(total_steps=10**9)
+    trainer = make_toy_trainer(cfg, tmp_path)
+    trainer.elapsed_s = 59.0  # as if resumed from a run that trained 59 s
+    budget = TimeBudget(minutes=1.0)
+    assert not budget.should_stop(trainer)
+    trainer.elapsed_s = 60.0
+    assert budget.should_stop(trainer)
+    assert trainer.run(callbacks=[budget]) is False and trainer.update == 0
 
 
 def _params(trainer) -> list[torch.Tensor]:
@@ -93,12 +163,12 @@ def test_run_checkpoints_resume_exactly_through_train(tmp_path: Path) -> None:
     steps_per_update = cfg.batch_size
     full = small_config(**{**cfg.to_dict(), "total_steps": 6 * steps_per_update})
     a = make_toy_trainer(full, tmp_path / "a")
-    train(full, tmp_path / "a", trainer=a)
+    train(a)
     half = small_config(**{**cfg.to_dict(), "total_steps": 3 * steps_per_update})
     b = make_toy_trainer(half, tmp_path / "b")
-    train(half, tmp_path / "b", trainer=b)
+    train(b)
     c = make_toy_trainer(full, tmp_path / "c")
-    train(full, tmp_path / "c", trainer=c, resume=tmp_path / "b/checkpoints/last.pt")
+    train(c, resume=tmp_path / "b/checkpoints/last.pt")
     assert c.update == a.update == 6
     for pa, pc in zip(_params(a), _params(c), strict=True):
         torch.testing.assert_close(pa, pc, rtol=0, atol=0)
@@ -140,13 +210,55 @@ def test_actions_are_clipped_for_the_env_but_stored_unclipped(tmp_path: Path) ->
     np.testing.assert_allclose(lp.detach().numpy(), roll.logprobs[0], rtol=1e-5)
 
 
-@pytest.mark.parametrize("kw", [{"policy": "gaussian"}, {"rsi": False}, {"dynamic_batch": False}])
-def test_ablation_options_train(tmp_path: Path, kw: dict) -> None:
-    cfg = small_config(total_steps=200, **kw)
-    summary = train(cfg, tmp_path, trainer=make_toy_trainer(cfg, tmp_path))
+def test_gaussian_ablation_trains_a_single_gaussian(tmp_path: Path) -> None:
+    cfg = small_config(total_steps=200, policy="gaussian")
+    trainer = make_toy_trainer(cfg, tmp_path)
+    summary = train(trainer)
     assert summary["global_step"] >= 200
-    if kw.get("dynamic_batch") is False:
-        assert all(r["charts/batch_size"] == 64 for r in read_metrics(tmp_path / "metrics.jsonl"))
+    assert trainer.policy.n_components == 1 and trainer.policy.mixer is None
+    params = trainer.policy.mixture(torch.zeros(5, trainer.policy.obs_dim))
+    assert params.log_weights.shape[-1] == 1
+    _policy, config, _ = load_policy(summary["checkpoint"])
+    assert config.policy == "gaussian" and config.n_components == 1
+
+
+def test_no_rsi_ablation_starts_every_episode_on_the_start_line(tmp_path: Path) -> None:
+    cfg = small_config(total_steps=400, rsi=False, reset_after_update=True)
+    trainer = make_toy_trainer(cfg, tmp_path)
+    starts: list[dict] = []
+    reset = trainer.env.reset
+    trainer.env.reset = lambda seed=None, options=None: (starts.append(dict(options)),
+                                                         reset(seed, options))[1]  # fmt: skip
+    train(trainer)
+    assert len(starts) > 1
+    for opts in starts:
+        assert set(opts) == {"reset_mask", "speed_kmh"}  # no station: the start line
+        np.testing.assert_array_equal(opts["speed_kmh"], cfg.start_speed_kmh)
+
+
+def test_rsi_starts_are_drawn_from_the_expert(tmp_path: Path) -> None:
+    cfg = small_config(total_steps=400, reset_after_update=True)
+    trainer = make_toy_trainer(cfg, tmp_path)
+    starts: list[dict] = []
+    reset = trainer.env.reset
+    trainer.env.reset = lambda seed=None, options=None: (starts.append(dict(options)),
+                                                         reset(seed, options))[1]  # fmt: skip
+    train(trainer)
+    speeds = np.concatenate([o["speed_kmh"] for o in starts])
+    assert "station_m" in starts[0] and speeds.min() >= 30.0 and speeds.max() <= 90.0
+    assert np.unique(speeds).size > 1
+
+
+def test_fixed_batch_ablation_keeps_the_batch_size(tmp_path: Path) -> None:
+    cfg = small_config(total_steps=1_200, dynamic_batch=False, max_batch_size=4096)
+    train(make_toy_trainer(cfg, tmp_path))
+    rows = read_metrics(tmp_path / "metrics.jsonl")
+    # (a rollout may end early when a car completes its rounds: B is an upper bound)
+    assert all(r["charts/batch_size"] <= 64 for r in rows)
+    assert all(r["charts/next_batch_size"] == 64 for r in rows)
+    # episodes long enough that a dynamic B would have grown past 64 (2 x length)
+    assert max(r["charts/max_episode_length"] for r in rows) > 40
+    # (test_dynamic_batch_grows_with_episode_length: the same run grows B when dynamic)
 
 
 def test_short_training_improves_the_return(tmp_path: Path) -> None:

@@ -159,3 +159,19 @@ def test_workers_stop_when_their_parent_is_killed(db: Database, db_url: str) -> 
     finally:
         if parent.poll() is None:
             parent.kill()
+
+
+def test_a_job_that_kills_its_worker_fails_once_its_attempts_are_used(
+    db: Database, db_url: str
+) -> None:
+    with db.write() as s:
+        a = queue.enqueue(s, "test-work", {"crash": True}, max_attempts=2).id
+    pool = WorkerPool(db_url, 1, WorkerSettings(**FAST))
+    pool.start()
+    try:
+        # Each crash takes the worker with it; the pool puts the job back and starts another.
+        wait_for(lambda: job(db, a).status == "failed", timeout=90)
+    finally:
+        pool.stop()
+    j = job(db, a)
+    assert j.attempts == 2 and "gave up after 2 attempts" in j.error

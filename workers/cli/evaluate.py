@@ -7,6 +7,10 @@ import json
 from pathlib import Path
 from typing import Any
 
+from workers.cli._flags import MODES, add_place_flags, place_kwargs
+from workers.errors import UserError
+from workers.pipeline.evaluation import EVAL_ROUNDS
+
 PRETRAINED = Path(__file__).resolve().parents[1] / "rl" / "pretrained" / "agent.pt"
 
 
@@ -32,47 +36,51 @@ def register(subparsers: Any) -> None:
         action="store_true",
         help=f"evaluate the shipped agent ({PRETRAINED.relative_to(PRETRAINED.parents[3])})",
     )
-    p.add_argument("--rounds", type=int, default=7, help="rounds to drive (paper: 7)")
-    mode = p.add_mutually_exclusive_group()
-    mode.add_argument(
-        "--deterministic",
-        dest="mode",
-        action="store_const",
-        const="deterministic",
-        help="mean of the most probable Gaussian (default)",
+    p.add_argument(
+        "--rounds", type=int, default=EVAL_ROUNDS, help=f"rounds to drive (paper: {EVAL_ROUNDS})"
     )
-    mode.add_argument(
-        "--stochastic",
-        dest="mode",
-        action="store_const",
-        const="stochastic",
-        help="sample the mixture policy",
+    p.add_argument(
+        "--mode",
+        choices=MODES,
+        default="deterministic",
+        help="deterministic: the mean of the most probable Gaussian (default); stochastic: "
+        "sample the mixture policy",
     )
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--json", action="store_true", help="print one JSON object")
-    p.add_argument("--png", type=Path, default=None, help="draw agent vs expert bands here")
-    p.set_defaults(func=handle, mode="deterministic")
+    p.add_argument("--seed", type=int, default=0, help="seed of the starts and the sampling")
+    add_place_flags(p, default="the checkpoint's, the checkpoint's")
+    p.add_argument("--json", action="store_true", help="print one JSON object (the result)")
+    p.add_argument(
+        "--out", type=Path, default=None, help="write a PNG of the agent against the expert's band"
+    )
+    p.set_defaults(func=handle)
 
 
 def handle(args: argparse.Namespace) -> int:
-    from workers.rl.evaluate import evaluate_checkpoint
+    from workers.pipeline.evaluation import evaluate_checkpoint
+    from workers.pipeline.report import json_safe
 
     if args.pretrained:
         if args.checkpoint is not None:
-            raise ValueError("give either a CHECKPOINT or --pretrained, not both")
+            raise UserError("give either a CHECKPOINT or --pretrained, not both")
         if not PRETRAINED.is_file():
-            raise ValueError(f"no pretrained agent at {PRETRAINED}; train one with drivelab train")
+            raise UserError(f"no pretrained agent at {PRETRAINED}; train one with drivelab train")
         ckpt = PRETRAINED
     elif args.checkpoint is None:
-        raise ValueError("name a checkpoint (e.g. out/train/checkpoints/last.pt) or --pretrained")
+        raise UserError("name a checkpoint (e.g. out/train/checkpoints/last.pt) or --pretrained")
     else:
         ckpt = args.checkpoint
-    result = evaluate_checkpoint(ckpt, args.rounds, args.mode, args.seed, args.png)
+    ev = evaluate_checkpoint(ckpt, args.rounds, args.mode, args.seed, **place_kwargs(args))
+    result = ev.result
+    if args.out is not None:
+        from workers.pipeline.plots import comparison_png
+
+        comparison_png(result, result.band, args.out, title=f"{Path(ckpt).name} ({args.mode})")
     s = result.summary()
     if args.json:
-        print(json.dumps({"mode": args.mode, "rounds": args.rounds, **s}))
+        print(json.dumps(json_safe({"mode": args.mode, "rounds": args.rounds, "track": ev.track,
+                                    "layout": ev.layout, **s})))  # fmt: skip
         return 0
-    print(f"{ckpt}: {args.rounds} rounds, {args.mode}")
+    print(f"{ckpt}: {args.rounds} rounds, {args.mode}, on {ev.track}/{ev.layout}")
     print(f"  rounds completed  {s['rounds_completed']}")
     print(f"  collisions        {s['collisions']}   (all ends: {s['end_reasons']})")
     print(f"  D in human band   {s['D_in_band']:.1%}   mean |ΔD| {s['D_mae_m']:.2f} m")
@@ -82,6 +90,6 @@ def handle(args: argparse.Namespace) -> int:
         print("  GP comparison     needs two completed rounds")
     for k, v in (s.get("gp_comparison") or {}).items():
         print(f"  GP {k:<24}{v:.3f}")
-    if args.png is not None:
-        print(f"  figure            {args.png}")
+    if args.out is not None:
+        print(f"  figure            {args.out}")
     return 0

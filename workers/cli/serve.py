@@ -29,6 +29,12 @@ def _add_options(p: argparse.ArgumentParser) -> None:
         "--db", default=None, help="SQLAlchemy URL (default: DRIVELAB_DB_URL or ~/.drivelab)"
     )
     p.add_argument(
+        "--scene-port",
+        type=int,
+        default=None,
+        help="port of the 3D view (viser; default: the API port + 1; 0: no 3D view)",
+    )
+    p.add_argument(
         "--no-seed",
         action="store_true",
         help="do not queue the demo experiment on an empty database",
@@ -69,6 +75,9 @@ def _serve(args: argparse.Namespace) -> int:
         raise CLIError("--api-processes must be 1 or more")
     if not 0 < args.port < 65536:
         raise CLIError("--port must be between 1 and 65535")
+    scene_port = args.port + 1 if args.scene_port is None else args.scene_port
+    if not 0 <= scene_port < 65536 or scene_port == args.port:
+        raise CLIError("--scene-port must be between 1 and 65535 and not the API port (0: none)")
     url = args.db or default_url()
     settings = Settings(db_url=url)
     app = create_app(settings)
@@ -93,6 +102,8 @@ def _serve(args: argparse.Namespace) -> int:
     pool = WorkerPool(url, args.workers) if args.workers else None
     if pool is not None:
         pool.start()
+    scene = _start_scene(url, args.host, scene_port) if scene_port else None
+    settings.scene_port = scene.port if scene is not None else None
     print(
         f"drivelab: serving on http://{args.host}:{args.port}/ (API docs /docs), "
         f"{args.api_processes} API process(es), {args.workers} worker(s); Ctrl-C stops",
@@ -114,12 +125,28 @@ def _serve(args: argparse.Namespace) -> int:
     finally:
         if api is not None:
             api.stop()
+        if scene is not None:
+            scene.stop()
         if pool is not None:
             requeued = pool.stop()
             if requeued:
                 print(f"drivelab: requeued jobs {requeued}", file=sys.stderr)
         print("drivelab: stopped", file=sys.stderr)
     return 0
+
+
+def _start_scene(url: str, host: str, port: int) -> Any:
+    """The viser 3D view in its own process; the service runs on without it if it fails."""
+    from backend.scene.process import SceneProcess
+
+    scene = SceneProcess(url, host, port)
+    try:
+        bound = scene.start()
+    except OSError as exc:
+        print(f"drivelab: no 3D view: {exc}", file=sys.stderr)
+        return None
+    print(f"drivelab: 3D view on http://{host}:{bound}/", file=sys.stderr)
+    return scene
 
 
 def _supervise(api: Any) -> None:

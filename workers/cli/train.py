@@ -1,4 +1,8 @@
-"""`drivelab train`: train a PPO-MDN agent on the simulator with the paper's reward."""
+"""`drivelab train`: train a PPO-MDN agent on the simulator with the paper's reward.
+
+The training flags are generated from `TrainConfig` (workers/cli/_flags.py): every field is
+a flag with its comment as the help line, so a new field is a new flag.
+"""
 
 from __future__ import annotations
 
@@ -6,6 +10,17 @@ import argparse
 import json
 from pathlib import Path
 from typing import Any
+
+from workers.cli._flags import (
+    LAYOUT_CHOICES,
+    MODES,
+    TRACK_CHOICES,
+    add_config_flags,
+    building_for,
+    given_values,
+)
+
+ALIASES = {"total_steps": "--steps", "reference_path": "--reference"}  # short names kept
 
 
 def register(subparsers: Any) -> None:
@@ -15,97 +30,64 @@ def register(subparsers: Any) -> None:
         description=(
             "Train with the paper's settings (PPO + GAE, 3-Gaussian MDN policy, dynamic "
             "batch size, reference state initialisation). Writes metrics.jsonl (one line per "
-            "update), checkpoints/last.pt and summary.json to the output folder."
+            "update), checkpoints/last.pt and summary.json to the output folder. A resumed "
+            "run keeps its checkpoint's settings except the flags given."
         ),
     )
     p.add_argument(
-        "--reward",
-        choices=("deterministic", "stochastic"),
+        "--mode",
+        choices=MODES,
         default=None,
-        help="human GP means (deterministic) or one sample path per episode (stochastic, "
-        "the default; a resumed run keeps its own)",
+        help="the reward: the human GP means (deterministic) or one of its sample paths per "
+        "episode (stochastic; the default)",
     )
-    p.add_argument(
-        "--steps",
-        type=int,
-        default=None,
-        help="env steps in total (default 1,000,000; a resumed run: its own)",
-    )
-    p.add_argument("--seed", type=int, default=None, help="default 1 (a resumed run: its own)")
     p.add_argument("--out", type=Path, default=Path("out/train"), help="output folder")
     p.add_argument("--resume", type=Path, default=None, help="checkpoint to continue from")
-    p.add_argument("--num-envs", type=int, default=None, help="parallel cars (default 16)")
-    p.add_argument("--track", default=None)
-    p.add_argument("--layout", default=None)
-    p.add_argument(
-        "--reference",
-        type=Path,
-        default=None,
-        help="human reference .npz (HumanReference); default: built from the expert",
-    )
-    p.add_argument(
-        "--policy",
-        choices=("mdn", "gaussian"),
-        default=None,
-        help="gaussian: the single-Gaussian ablation",
-    )
-    p.add_argument("--fixed-batch", action="store_true", help="ablation: no dynamic batch size")
-    p.add_argument(
-        "--no-rsi",
-        action="store_true",
-        help="ablation: start at the start line, no reference state initialisation",
-    )
-    p.add_argument("--lr", type=float, default=None, help="Adam step size (default 3e-4)")
     p.add_argument(
         "--set",
         action="append",
         default=[],
         metavar="KEY=VALUE",
-        help="any TrainConfig field, VALUE as JSON (e.g. --set ent_coef=0.01)",
+        help="any TrainConfig field, VALUE as JSON (e.g. --set 'reward={\"weights\": {...}}')",
     )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
-    p.set_defaults(func=handle)
+    p.add_argument("--json", action="store_true", help="print one JSON object (the summary)")
+    p.set_defaults(func=handle, config_fields=[])
+    if not building_for("train"):
+        return  # TrainConfig imports the reward and the simulator: only for `train` itself
+    from workers.rl.config import TrainConfig
 
-
-def parse_sets(items: list[str]) -> dict[str, Any]:
-    out: dict[str, Any] = {}
-    for item in items:
-        if "=" not in item:
-            raise ValueError(f"--set {item!r}: write KEY=VALUE, e.g. --set ent_coef=0.01")
-        key, raw = item.split("=", 1)
-        try:
-            out[key.strip()] = json.loads(raw)
-        except json.JSONDecodeError:
-            out[key.strip()] = raw  # a bare string such as a path
-    return out
+    names = add_config_flags(
+        p, TrainConfig, skip=("reward",),
+        choices={"track": TRACK_CHOICES, "layout": LAYOUT_CHOICES},
+    )  # fmt: skip
+    for action in p._actions:  # the short names, as aliases of the generated flags
+        name = action.dest.removeprefix("cfg_")
+        if name in ALIASES:
+            action.option_strings.append(ALIASES[name])
+            p._option_string_actions[ALIASES[name]] = action
+    p.set_defaults(func=handle, config_fields=names)
 
 
 def config_from_args(args: argparse.Namespace) -> Any:
     from workers.rewards.config import RewardConfig
-    from workers.rl.config import TrainConfig
+    from workers.rl.config import TrainConfig, parse_sets
 
-    values: dict[str, Any] = {"total_steps": 1_000_000, "seed": 1}
+    values: dict[str, Any] = {}
     if args.resume is not None:
         from workers.rl.checkpoint import load_checkpoint
 
-        # A resumed run keeps the checkpoint's settings; only the options given here change.
         values = dict(load_checkpoint(args.resume)["config"])
-    if args.steps is not None:
-        values["total_steps"] = args.steps
-    if args.seed is not None:
-        values["seed"] = args.seed
-    if args.reward is not None or "reward" not in values:
-        values["reward"] = RewardConfig(mode=args.reward or "stochastic")
-    optional = {
-        "num_envs": args.num_envs, "track": args.track, "layout": args.layout,
-        "policy": args.policy, "learning_rate": args.lr,
-        "reference_path": str(args.reference) if args.reference else None,
-    }  # fmt: skip
-    values.update({k: v for k, v in optional.items() if v is not None})
-    if args.fixed_batch:
-        values["dynamic_batch"] = False
-    if args.no_rsi:
-        values["rsi"] = False
+    values.update(given_values(args, args.config_fields))
+    if "reference_path" in values and values["reference_path"] is not None:
+        values["reference_path"] = str(values["reference_path"])
+    if args.mode is not None or "reward" not in values:
+        reward = values.get("reward")
+        if isinstance(reward, dict):
+            reward = RewardConfig.from_dict(reward)
+        base = reward or RewardConfig()
+        values["reward"] = RewardConfig.from_dict({**base.to_dict(), "mode": args.mode or
+                                                   TrainConfig().reward.mode})  # fmt: skip
     values.update(parse_sets(args.set))
     return TrainConfig.from_dict(values)
 
@@ -116,33 +98,37 @@ def handle(args: argparse.Namespace) -> int:
 
     from tqdm import tqdm
 
-    from workers.rl.train import make_trainer, train
+    from workers.pipeline.training import setup_training
+    from workers.rl.callbacks import FunctionCallback
+    from workers.rl.train import train
 
     config = config_from_args(args)
     meta = {"command": shlex.join(["drivelab", *sys.argv[1:]]), "seed": str(config.seed)}
-    trainer = make_trainer(config, args.out, meta=meta)
+    trainer = setup_training(config, args.out, meta=meta)
     bar = None if args.no_progress else tqdm(total=config.total_steps, unit="step", smoothing=0.1)
 
-    def progress(done: int, total: int) -> None:
-        if bar is not None:
-            bar.update(done - bar.n)
-
-    def on_metrics(row: dict[str, Any]) -> None:
-        if bar is not None:
-            ret = row.get("charts/episodic_return")
-            bar.set_postfix(
-                ret="-" if ret is None or ret != ret else f"{ret:.0f}",
-                rounds=f"{row.get('charts/rounds_completed') or 0:.2f}",
-                B=row["charts/next_batch_size"],
-                sps=f"{row['charts/SPS']:.0f}",
-                refresh=False,
-            )
+    def on_update(trainer: Any, row: dict[str, Any]) -> None:
+        if bar is None:
+            return
+        bar.update(trainer.global_step - bar.n)
+        ret = row.get("charts/episodic_return")
+        bar.set_postfix(
+            ret="-" if ret is None or ret != ret else f"{ret:.0f}",
+            rounds=f"{row.get('charts/rounds_completed') or 0:.2f}",
+            B=row["charts/next_batch_size"],
+            sps=f"{row['charts/SPS']:.0f}",
+            refresh=False,
+        )
 
     try:
-        summary = train(config, args.out, progress=progress, on_metrics=on_metrics,
-                        resume=args.resume, trainer=trainer)  # fmt: skip
+        summary = train(trainer, [FunctionCallback(on_update=on_update)], resume=args.resume)
     finally:
         if bar is not None:
             bar.close()
-    print(json.dumps({k: summary[k] for k in ("global_step", "updates", "minutes", "checkpoint")}))
+    short = {k: summary[k] for k in ("global_step", "updates", "minutes", "checkpoint")}
+    if args.json:
+        print(json.dumps(short))
+    else:
+        print(f"trained {short['global_step']} steps in {short['updates']} updates "
+              f"({short['minutes']:.1f} min); checkpoint {short['checkpoint']}")  # fmt: skip
     return 0

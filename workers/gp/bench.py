@@ -106,7 +106,8 @@ def load_rounds(source: str, seed: int) -> Rounds:
 
 def fit_dv(rounds: Rounds) -> tuple[DriverGP, float]:
     t0 = time.perf_counter()
-    fit = DriverGP(rounds.length_m).fit_arrays(
+    # The paper's single-noise model: what the exact scikit-learn comparison fits too.
+    fit = DriverGP(rounds.length_m, noise="homoscedastic").fit_arrays(
         rounds.s_m, rounds.D_m, rounds.V_kmh, rounds.round_ids
     )
     return fit, time.perf_counter() - t0

@@ -8,6 +8,7 @@ from typing import Any, Literal, Protocol
 import numpy as np
 from sklearn.exceptions import NotFittedError
 
+from workers.errors import UserError
 from workers.gp import io as gp_io
 from workers.gp.estimator import ArcLengthGP, NoiseModel
 from workers.gp.progress import Progress, scaled
@@ -31,6 +32,10 @@ class DriveLike(Protocol):
 class DriverGP:
     """Fits of track position D (m) and speed V (km/h) over the station in the lap.
 
+    `noise`: "heteroscedastic" (the default) learns a noise level that follows the rounds'
+    own spread along s, so the 99 % band is ±0.4 m on D where the expert's rounds agree and
+    wide only at lane changes, and sample paths spread like the rounds; "homoscedastic" is
+    the paper's single noise level (a D band of ±1.7 m everywhere for the default expert).
     `gp_params` go to both `ArcLengthGP`s; `d_params` / `v_params` override them per variable.
     Learned: `D_`, `V_` (ArcLengthGP), `driver_`, `rounds_` (the drives' round numbers).
     """
@@ -39,7 +44,7 @@ class DriverGP:
         self,
         track_length_m: float,
         *,
-        noise: NoiseModel = "homoscedastic",
+        noise: NoiseModel = "heteroscedastic",
         grid_step_m: float = 1.0,
         d_params: dict[str, Any] | None = None,
         v_params: dict[str, Any] | None = None,
@@ -62,13 +67,13 @@ class DriverGP:
         """Fit from drives of one driver; practice rounds are left out."""
         used = [d for d in drives if not d.practice]
         if not used:
-            raise ValueError(
+            raise UserError(
                 f"no non-practice drives among {len(drives)}; the GP is fitted to the "
                 "recorded rounds after the practice rounds: record more rounds"
             )
         drivers = sorted({d.driver for d in used})
         if len(drivers) > 1:
-            raise ValueError(
+            raise UserError(
                 f"drives of several drivers ({', '.join(drivers)}); fit one driver at a time "
                 "(choose one with --driver)"
             )
@@ -153,7 +158,7 @@ class DriverGP:
     def from_bytes(cls, data: bytes) -> DriverGP:
         arrays, meta = gp_io.unpack(data)
         if meta.get("kind") != "DriverGP":
-            raise ValueError(f"this GP file holds a {meta.get('kind')}, not a DriverGP")
+            raise UserError(f"this GP file holds a {meta.get('kind')}, not a DriverGP")
         out = cls(meta["track_length_m"], noise=meta["noise"], grid_step_m=meta["grid_step_m"])
         for key in VARIABLES:
             prefix = f"{key}__"

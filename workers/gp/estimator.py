@@ -28,6 +28,7 @@ from sklearn.base import BaseEstimator
 from sklearn.gaussian_process.kernels import ConstantKernel, RationalQuadratic, WhiteKernel
 from sklearn.utils.validation import check_is_fitted
 
+from workers.errors import UserError
 from workers.gp import io as gp_io
 from workers.gp.grouped import GroupedData, blocks_lml, group_onto_grid, within_node_lml
 from workers.gp.progress import Progress, scaled
@@ -137,16 +138,16 @@ class ArcLengthGP(BaseEstimator):
         self, s_m: np.ndarray, y: np.ndarray, round_ids: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         if not self.track_length_m or self.track_length_m <= 0:
-            raise ValueError(f"track_length_m must be positive, got {self.track_length_m}")
+            raise UserError(f"track_length_m must be positive, got {self.track_length_m}")
         if self.noise not in ("homoscedastic", "heteroscedastic"):
-            raise ValueError(
+            raise UserError(
                 f"noise={self.noise!r}: choose 'homoscedastic' (the paper) or 'heteroscedastic'"
             )
         s = np.asarray(s_m, dtype=np.float64).ravel()
         yy = np.asarray(y, dtype=np.float64).ravel()
         rr = np.asarray(round_ids).ravel()
         if not (s.size == yy.size == rr.size):
-            raise ValueError(
+            raise UserError(
                 f"s_m, y and round_ids need the same length, got {s.size}, {yy.size}, {rr.size}"
             )
         ok = np.isfinite(s) & np.isfinite(yy)
@@ -155,23 +156,23 @@ class ArcLengthGP(BaseEstimator):
         if self.periodic:
             s = np.mod(s, length)
         elif s.size and (s.min() < 0 or s.max() > length):
-            raise ValueError(
+            raise UserError(
                 f"stations must lie in [0, {length}] m for an open stretch; "
                 "shift them or pass periodic=True"
             )
         n_rounds = int(np.unique(rr).size)
         if n_rounds < self.min_rounds:
-            raise ValueError(
+            raise UserError(
                 f"{self.name}: {n_rounds} round(s) of data; a GP of lap-to-lap variability needs "
                 f"at least {self.min_rounds} non-practice rounds: record more rounds"
             )
         if s.size < self.min_points:
-            raise ValueError(
+            raise UserError(
                 f"{self.name}: only {s.size} finite points; at least {self.min_points} are "
                 "needed: record longer or more rounds"
             )
         if float(np.std(yy)) == 0.0:
-            raise ValueError(f"{self.name}: all values are equal; nothing to model")
+            raise UserError(f"{self.name}: all values are equal; nothing to model")
         return s, yy, rr
 
     def _log_bounds(self) -> list[tuple[float, float]]:
@@ -208,7 +209,7 @@ class ArcLengthGP(BaseEstimator):
         den = gaussian_filter1d(dof, sigma_nodes, mode=mode)
         pooled = np.where(den > 1e-9, num / np.maximum(den, 1e-9), np.nan)
         if not np.isfinite(pooled).any():
-            raise ValueError(
+            raise UserError(
                 f"{self.name}: no grid node holds two rounds; the heteroscedastic noise needs "
                 "overlapping rounds (use noise='homoscedastic' or record more rounds)"
             )
@@ -368,7 +369,7 @@ class ArcLengthGP(BaseEstimator):
         check_is_fitted(self, "mean_")
         s = np.atleast_1d(np.asarray(s_m, dtype=np.float64))
         if not self.periodic and s.size and (s.min() < 0 or s.max() > self.track_length_m):
-            raise ValueError(f"stations must lie in [0, {self.track_length_m}] m")
+            raise UserError(f"stations must lie in [0, {self.track_length_m}] m")
         mean = self._interp(self.grid_s_m_, self.mean_, s)
         var = self._interp(self.grid_s_m_, self.latent_var_, s)
         if not return_latent:
@@ -471,7 +472,7 @@ class ArcLengthGP(BaseEstimator):
     def from_bytes(cls, data: bytes) -> ArcLengthGP:
         arrays, meta = gp_io.unpack(data)
         if meta.get("kind") != "ArcLengthGP":
-            raise ValueError(f"this GP file holds a {meta.get('kind')}, not an ArcLengthGP")
+            raise UserError(f"this GP file holds a {meta.get('kind')}, not an ArcLengthGP")
         return cls._from_state(arrays, meta)
 
     def save(self, path: str) -> None:

@@ -13,6 +13,8 @@ from typing import Any
 
 import numpy as np
 
+from workers.errors import UserError
+
 FORMAT = "drivelab.gp"
 FORMAT_VERSION = 1
 _META_KEY = "__meta__"
@@ -34,15 +36,15 @@ def unpack(data: bytes) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
         with np.load(io.BytesIO(data), allow_pickle=False) as npz:
             arrays = {k: npz[k] for k in npz.files}
     except (OSError, ValueError) as exc:
-        raise ValueError(f"not a drivelab GP file ({exc}); fit one with `drivelab gp fit`") from exc
+        raise UserError(f"not a drivelab GP file ({exc}); fit one with `drivelab gp fit`") from exc
     raw = arrays.pop(_META_KEY, None)
     if raw is None:
-        raise ValueError("not a drivelab GP file (no header); fit one with `drivelab gp fit`")
+        raise UserError("not a drivelab GP file (no header); fit one with `drivelab gp fit`")
     meta = json.loads(raw.tobytes().decode("utf-8"))
     if meta.get("format") != FORMAT:
-        raise ValueError(f"not a drivelab GP file (format {meta.get('format')!r})")
+        raise UserError(f"not a drivelab GP file (format {meta.get('format')!r})")
     if int(meta.get("version", 0)) > FORMAT_VERSION:
-        raise ValueError(
+        raise UserError(
             f"GP file version {meta['version']} is newer than this drivelab "
             f"({FORMAT_VERSION}); upgrade drivelab"
         )
@@ -56,5 +58,5 @@ def write_bytes(path: str | Path, data: bytes) -> None:
 def read_bytes(path: str | Path) -> bytes:
     p = Path(path)
     if not p.is_file():
-        raise ValueError(f"GP file {p} does not exist; fit one with `drivelab gp fit`")
+        raise UserError(f"GP file {p} does not exist; fit one with `drivelab gp fit`")
     return p.read_bytes()

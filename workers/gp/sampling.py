@@ -22,6 +22,7 @@ from typing import TYPE_CHECKING, Literal
 import numpy as np
 from scipy.linalg import solve_triangular
 
+from workers.errors import UserError
 from workers.gp.progress import Progress
 from workers.gp.windows import WindowModel, fit_window, in_span, posterior_cov_window
 
@@ -118,9 +119,9 @@ def draw_bounded_paths(
 ) -> np.ndarray:
     """(n, G) paths in the variable's units, every value inside mean_ ± band_z·std_."""
     if n < 1:
-        raise ValueError(f"n={n}: ask for at least one sample path")
+        raise UserError(f"n={n}: ask for at least one sample path")
     if kind not in ("predictive", "latent"):
-        raise ValueError(f"kind={kind!r}: choose 'predictive' or 'latent'")
+        raise UserError(f"kind={kind!r}: choose 'predictive' or 'latent'")
     layout = gp.layout()
     grid = gp.grid_s_m_
     length = layout.length_m

@@ -22,6 +22,7 @@ from typing import Any
 
 import numpy as np
 
+from workers.errors import UserError
 from workers.gp.driver import UNITS, DriverGP
 from workers.gp.estimator import ArcLengthGP
 
@@ -125,7 +126,7 @@ def compare_fits(
 ) -> VariableSimilarity:
     """Similarity of two fits of one variable, on the human fit's grid."""
     if not np.isclose(float(human.track_length_m), float(agent.track_length_m)):
-        raise ValueError(
+        raise UserError(
             f"fits on tracks of different length ({human.track_length_m} m vs "
             f"{agent.track_length_m} m); compare fits of the same track"
         )
@@ -178,6 +179,6 @@ def compare(
         )
     if isinstance(human, ArcLengthGP) and isinstance(agent, ArcLengthGP):
         if isinstance(agent_points, dict):
-            raise ValueError("for two ArcLengthGPs pass agent_points as (s_m, y)")
+            raise UserError("for two ArcLengthGPs pass agent_points as (s_m, y)")
         return SimilarityResult({human.name: compare_fits(human, agent, agent_points)})
-    raise ValueError("compare two DriverGPs or two ArcLengthGPs, not a mix")
+    raise UserError("compare two DriverGPs or two ArcLengthGPs, not a mix")

@@ -7,6 +7,7 @@ drove it: a person, the synthetic driver model, an agent, or an imported file.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from enum import StrEnum
 
 import numpy as np
 
@@ -26,7 +27,18 @@ COLUMNS: tuple[str, ...] = (
     "torque",  # scaled torque in [-1, 1], negative brakes
 )
 
-SOURCES: tuple[str, ...] = ("person", "synthetic", "agent", "import")
+
+
+class DriveSource(StrEnum):
+    """Who drove: the names stored with every drive (CSV column `source`, the database)."""
+
+    PERSON = "person"
+    SYNTHETIC = "synthetic"  # the synthetic driver model (always labelled synthetic)
+    AGENT = "agent"  # a trained policy, recorded by an evaluation
+    IMPORT = "import"  # an imported file of unknown origin
+
+
+SOURCES: tuple[str, ...] = tuple(s.value for s in DriveSource)
 
 
 @dataclass
@@ -51,6 +63,7 @@ class Drive:
     def __post_init__(self) -> None:
         if self.source not in SOURCES:
             raise ValueError(f"unknown source {self.source!r}; choose one of {', '.join(SOURCES)}")
+        self.source = DriveSource(self.source).value  # a plain str, also when given a member
         missing = [c for c in COLUMNS if c not in self.samples]
         if missing:
             raise ValueError(f"drive samples lack columns {missing}")

@@ -12,7 +12,7 @@ from functools import cache
 
 import numpy as np
 
-from workers.human.drive import COLUMNS, SAMPLE_RATE_HZ, Drive
+from workers.human.drive import COLUMNS, SAMPLE_RATE_HZ, Drive, DriveSource
 from workers.human.driver import SyntheticDriver
 from workers.human.plan import plan_session
 from workers.human.profiles import DEFAULT_PROFILES, Profile
@@ -81,7 +81,7 @@ def record_session(
                 layout=layout,
                 layout_seed=lay.seed,
                 driver=profile.name,
-                source="synthetic",
+                source=DriveSource.SYNTHETIC,
                 round=r + 1,
                 practice=r < practice_rounds,
                 samples=samples,

@@ -8,6 +8,9 @@ from sqlalchemy import select
 from sqlalchemy.orm import Session
 
 from db.models import Driver, GPFit, Layout, Track
+from workers.pipeline.report import json_safe
+
+__all__ = ["driver_gp", "expert_of", "json_safe", "latest_expert_fit", "place_ids"]
 
 
 def place_ids(
@@ -62,18 +65,3 @@ def driver_gp(fit: GPFit) -> Any:
     gp.driver_ = str(fit.summary.get("driver", ""))
     gp.rounds_ = list(fit.summary.get("rounds", []))
     return gp
-
-
-def json_safe(value: Any) -> Any:
-    """NaN and infinities become None: JSON columns and API answers stay valid JSON."""
-    import math
-
-    if isinstance(value, float):
-        return value if math.isfinite(value) else None
-    if isinstance(value, dict):
-        return {str(k): json_safe(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [json_safe(v) for v in value]
-    if hasattr(value, "item"):  # numpy scalars
-        return json_safe(value.item())
-    return value

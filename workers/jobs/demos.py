@@ -17,6 +17,7 @@ def run(params: DemosParams, ctx: Any) -> dict[str, Any]:
 
     from db.models import Driver
     from db.store import get_or_create_driver, save_drive
+    from workers.human.drive import DriveSource
     from workers.human.expert import select_expert
     from workers.human.profiles import get_profiles
     from workers.human.synth import synthesize
@@ -40,7 +41,7 @@ def run(params: DemosParams, ctx: Any) -> dict[str, Any]:
     length = get_track(params.track).length_m
     with ctx.transaction() as s:
         ids = [save_drive(s, d, length_m=length).id for d in drives]
-        expert = get_or_create_driver(s, choice.driver, "synthetic")
+        expert = get_or_create_driver(s, choice.driver, DriveSource.SYNTHETIC.value)
         # One expert per demo set: the newest selection is the one trainings use.
         s.execute(update(Driver).where(Driver.id == expert.id).values(expert=True))
         result = {

@@ -10,6 +10,8 @@ from typing import Any
 
 import numpy as np
 
+from workers.errors import UserError
+from workers.human.drive import DriveSource
 from workers.jobs.params import EvaluateParams
 
 KIND = "evaluate"
@@ -51,7 +53,14 @@ def agent_drives(
         }
         out.append(
             Drive(
-                track, layout, driver, "agent", k + 1, samples, layout_seed=layout_seed, meta=meta
+                track,
+                layout,
+                driver,
+                DriveSource.AGENT,
+                k + 1,
+                samples,
+                layout_seed=layout_seed,
+                meta=meta,
             )
         )
     return out
@@ -60,79 +69,60 @@ def agent_drives(
 def run(params: EvaluateParams, ctx: Any) -> dict[str, Any]:
     from sqlalchemy import select
 
-    from db.models import Checkpoint, Evaluation, GPFit, Run
+    from db.models import Checkpoint, Drive, Evaluation, GPFit, Run
     from db.store import get_or_create_layout, save_drive
-    from workers.gp.driver import DriverGP
-    from workers.gp.similarity import compare
     from workers.jobs._common import json_safe
-    from workers.rl.checkpoint import load_policy
-    from workers.rl.evaluate import evaluate_policy, round_ids
-    from workers.sim import BatchedDrivingEnv
+    from workers.pipeline.evaluation import evaluate_checkpoint
+    from workers.rl.evaluate import round_ids
 
+    # 1. load from the database
     with ctx.db.read() as s:
         run_row = s.get(Run, params.run_id)
         if run_row is None:
-            raise ValueError(f"run {params.run_id} does not exist")
+            raise UserError(f"run {params.run_id} does not exist")
         q = select(Checkpoint).where(Checkpoint.run_id == params.run_id)
         if params.checkpoint_step is not None:
             q = q.where(Checkpoint.step == params.checkpoint_step)
         ck = s.scalar(q.order_by(Checkpoint.step.desc()).limit(1))
         if ck is None:
-            raise ValueError(
+            raise UserError(
                 f"run {params.run_id} has no checkpoint (step {params.checkpoint_step})"
             )
         ck_id, ck_path, ck_step = ck.id, ctx.artifact_dir / ck.path, ck.step
         human_fit_id = run_row.gp_fit_id
 
-    policy, config, state = load_policy(ck_path)
-    band = state.get("human_band") or {}
-    if not band:
-        raise ValueError(f"checkpoint {ck_path} holds no human band")
-    if params.track is not None and params.track != config.track:
-        raise ValueError(
-            f"run {params.run_id} learned on {config.track}; evaluating on {params.track} needs "
-            "that track's human GP: evaluate on the run's track (other layouts are fine)"
-        )
-    layout = params.layout or config.layout
-    layout_seed = params.layout_seed if params.layout_seed is not None else config.layout_seed
+    # 2. the pipeline: drive, measure, fit the agent's GP and compare it with the human's
     ctx.progress(0.05, f"driving {params.rounds} rounds ({params.mode})")
-    env = BatchedDrivingEnv(
-        1,
-        track=config.track,
-        layout=layout,
-        layout_seed=layout_seed,
-        max_rounds=params.rounds,
-        autoreset_mode="disabled",
-    )
-    result = evaluate_policy(
-        policy, env, band, params.rounds, params.mode, params.seed, fit_gp=False
-    )
+    ev_ = evaluate_checkpoint(
+        ck_path, params.rounds, params.mode, params.seed,
+        track=params.track, layout=params.layout, layout_seed=params.layout_seed,
+    )  # fmt: skip
     ctx.check_stop()
-    length = float(band["track_length_m"])
+    result = ev_.result
+    length = float(result.band["track_length_m"])
     ids = round_ids(result.trace, result.attempt) if result.steps else np.zeros(0, dtype=int)
     similarity: dict[str, Any] = {"band": json_safe(result.summary())}
-    agent_gp = None
-    human_blob = band.get("human_gp")
-    if human_blob is not None and np.unique(ids).size >= 2:
-        ctx.progress(0.6, "fitting the agent's GP")
-        tr = result.trace
-        agent_gp = DriverGP(length).fit_arrays(tr["station_in_lap"], tr["D"], tr["V"], ids)
-        cmp = compare(DriverGP.from_bytes(human_blob), agent_gp)
-        similarity["gp"] = json_safe(cmp.to_dict(curves=True, stride=10))
+    if result.comparison is not None:
+        similarity["gp"] = json_safe(result.comparison.to_dict(curves=True, stride=10))
     driver = f"agent-run{params.run_id}"
     records = agent_drives(
         result.trace,
         ids,
-        track=config.track,
-        layout=layout,
-        layout_seed=layout_seed,
+        track=ev_.track,
+        layout=ev_.layout,
+        layout_seed=ev_.layout_seed,
         driver=driver,
         track_length_m=length,
         meta={"run_id": str(params.run_id), "checkpoint_step": str(ck_step), "mode": params.mode},
     )
+
+    # 3. store
+    agent_gp = result.agent_gp
     with ctx.transaction() as s:
-        lay = get_or_create_layout(s, config.track, layout, layout_seed, length)
-        ev = Evaluation(
+        lay = get_or_create_layout(s, ev_.track, ev_.layout, ev_.layout_seed, length)
+        # The row the service made when it queued the job (its id was the answer), else new.
+        ev = s.scalar(select(Evaluation).where(Evaluation.job_id == ctx.job_id)) or Evaluation()
+        for key, value in dict(
             run_id=params.run_id,
             checkpoint_id=ck_id,
             layout_id=lay.id,
@@ -143,7 +133,8 @@ def run(params: EvaluateParams, ctx: Any) -> dict[str, Any]:
             human_gp_fit_id=human_fit_id,
             similarity=similarity,
             job_id=ctx.job_id,
-        )
+        ).items():
+            setattr(ev, key, value)
         s.add(ev)
         s.flush()
         drive_ids = [
@@ -154,8 +145,8 @@ def run(params: EvaluateParams, ctx: Any) -> dict[str, Any]:
             fit = GPFit(
                 name=f"{driver} step {ck_step} ({params.mode})",
                 layout_id=lay.id,
-                driver_id=None,
-                source="agent",
+                driver_id=s.scalar(select(Drive.driver_id).where(Drive.id == drive_ids[0])),
+                source=DriveSource.AGENT.value,
                 drive_ids=drive_ids,
                 track_length_m=length,
                 d_model=agent_gp.D_.to_bytes(),
@@ -166,9 +157,6 @@ def run(params: EvaluateParams, ctx: Any) -> dict[str, Any]:
             s.add(fit)
             s.flush()
             ev.agent_gp_fit_id = fit.id
-            from db.models import Drive
-
-            fit.driver_id = s.scalar(select(Drive.driver_id).where(Drive.id == drive_ids[0]))
         out = {
             "evaluation_id": ev.id,
             "collisions": ev.collisions,

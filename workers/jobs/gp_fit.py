@@ -11,6 +11,8 @@ Params = GPFitParams
 
 
 def run(params: GPFitParams, ctx: Any) -> dict[str, Any]:
+    from sqlalchemy import select
+
     from db.models import GPFit
     from db.store import find_drives, load_drive
     from workers.gp.driver import DriverGP
@@ -51,19 +53,21 @@ def run(params: GPFitParams, ctx: Any) -> dict[str, Any]:
     )
     summary = json_safe({**gp.summary(), "rounds": gp.rounds_})
     with ctx.transaction() as s:
-        fit = GPFit(
-            name=params.name or f"{driver} on {params.track}/{params.layout}",
-            layout_id=layout_id,
-            driver_id=driver_id,
-            source=params.source or records[0].source,
-            drive_ids=[d.id for d in rows],
-            track_length_m=float(length),
-            d_model=gp.D_.to_bytes(),
-            v_model=gp.V_.to_bytes(),
-            summary=summary,
-            job_id=ctx.job_id,
-        )
-        s.add(fit)
+        # The row the service made when it queued the job (its id was the answer), else new.
+        fit = s.scalar(select(GPFit).where(GPFit.job_id == ctx.job_id, GPFit.d_model.is_(None)))
+        if fit is None:
+            fit = GPFit()
+            s.add(fit)
+        fit.name = params.name or f"{driver} on {params.track}/{params.layout}"
+        fit.layout_id = layout_id
+        fit.driver_id = driver_id
+        fit.source = params.source or records[0].source
+        fit.drive_ids = [d.id for d in rows]
+        fit.track_length_m = float(length)
+        fit.d_model = gp.D_.to_bytes()
+        fit.v_model = gp.V_.to_bytes()
+        fit.summary = summary
+        fit.job_id = ctx.job_id
         s.flush()
         result = {"gp_fit_id": fit.id, "driver": driver, "drives": len(rows)}
         ctx.succeed_in(s, result)

@@ -12,8 +12,13 @@ Params = ImportParams
 
 
 def resolve(path: str, data_dir: Path) -> Path:
-    p = Path(path).expanduser()
-    return p if p.is_absolute() else data_dir / "imports" / p
+    """`path` inside `data_dir/imports`; ValueError for anything that leads out of it (an
+    absolute path, `..`, a link to elsewhere)."""
+    folder = (data_dir / "imports").resolve()
+    target = (folder / path).resolve()
+    if folder not in target.parents:
+        raise ValueError(f"{path!r} is not inside the imports folder {folder}")
+    return target
 
 
 def run(params: ImportParams, ctx: Any) -> dict[str, Any]:

@@ -1,7 +1,7 @@
 """Parameter models of the job kinds: what the API validates before it queues a job.
 
-Importable without torch or the simulator (the API process loads this module); names of
-tracks and layouts are checked against `workers.sim` only when it can be imported cheaply.
+Importable without torch (the API process loads this module). Names of tracks and layouts
+are checked against the registries of `workers.sim`, imported at the first check.
 """
 
 from __future__ import annotations
@@ -11,6 +11,9 @@ import functools
 from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationInfo, field_validator
+
+from workers.human.drive import DriveSource
+from workers.human.profiles import DEFAULT_PROFILES
 
 DEFAULT_TRACK = "paper"
 DEFAULT_LAYOUT = "paper17"
@@ -56,7 +59,8 @@ class PlaceParams(JobParams):
 class DemosParams(PlaceParams):
     """Synthetic demonstrations: several participant profiles, then expert selection."""
 
-    participants: int = Field(4, ge=1, le=12)
+    # Bounded by the real profiles: more would be accepted here and fail in the worker.
+    participants: int = Field(4, ge=1, le=len(DEFAULT_PROFILES))
     rounds: int = Field(8, ge=1, le=20, description="recorded rounds per participant")
     practice_rounds: int = Field(2, ge=0, le=5)
     seed: int = Field(0, ge=0, le=2**31 - 1)
@@ -64,16 +68,35 @@ class DemosParams(PlaceParams):
 
 
 class ImportParams(JobParams):
-    """Import drives from a CSV file in the data folder's `imports/` (or an absolute path)."""
+    """Import drives from a CSV file in the data folder's `imports/`, named relative to it.
 
-    path: str = Field(min_length=1, max_length=1000)
+    Nothing outside that folder: an absolute path or a `..` is refused (a job must not read
+    the server's files), and so is a link that leads out (`import_csv.resolve`).
+    """
+
+    path: str = Field(min_length=1, max_length=1000, description="relative to imports/")
+
+    @field_validator("path")
+    @classmethod
+    def _inside_imports(cls, v: str) -> str:
+        import pathlib
+
+        parts = v.replace("\\", "/").split("/")
+        if (
+            pathlib.PurePosixPath(v).is_absolute()
+            or v.startswith(("~", "\\"))
+            or ".." in parts
+            or "\x00" in v
+        ):
+            raise ValueError("name a file inside the imports folder: no absolute path, no '..'")
+        return v
 
 
 class GPFitParams(PlaceParams):
     """Fit D(s), V(s) to the drives of one driver (default: the expert of the place)."""
 
     driver: str | None = Field(None, max_length=128)
-    source: Literal["person", "synthetic", "agent", "import"] | None = None
+    source: DriveSource | None = None
     name: str | None = Field(None, max_length=128)
     include_practice: bool = False
 

@@ -14,7 +14,9 @@ import shutil
 from pathlib import Path
 from typing import Any
 
+from workers.errors import UserError
 from workers.jobs.params import RunConfig, TrainParams
+from workers.rl.callbacks import Callback
 
 KIND = "train"
 Params = TrainParams
@@ -51,129 +53,103 @@ def _metric_values(row: dict[str, Any]) -> dict[str, float]:
     return out
 
 
-def run(params: TrainParams, ctx: Any) -> dict[str, Any]:
+class _JobCallback(Callback):
+    """Metrics to the database as each update finishes, every checkpoint registered (the
+    newest KEEP_CHECKPOINTS kept), progress, and the job's stop request."""
+
+    def __init__(self, ctx: Any, run_id: int, out: Path) -> None:
+        self.ctx, self.run_id, self.out = ctx, run_id, out
+
+    def on_update(self, trainer: Any, row: dict[str, Any]) -> None:
+        self.ctx.record_metrics(int(row["global_step"]), _metric_values(row))
+        done, total = trainer.global_step, trainer.config.total_steps
+        self.ctx.progress(done / max(total, 1), f"step {done}/{total}")
+
+    def should_stop(self, trainer: Any) -> bool:
+        return bool(self.ctx.should_stop())
+
+    def on_checkpoint(self, trainer: Any, path: Path) -> None:
+        register_checkpoint(self.ctx, self.run_id, self.out, path, int(trainer.global_step))
+
+
+def register_checkpoint(ctx: Any, run_id: int, out: Path, last: Path, step: int) -> None:
+    """A step-stamped copy of `last`, as a Checkpoint row; older copies beyond the newest
+    KEEP_CHECKPOINTS are deleted (file and row)."""
     from sqlalchemy import delete, select
 
-    from db.models import Checkpoint, Run
-    from db.store import load_drives
-    from workers.jobs._common import driver_gp, latest_expert_fit
-    from workers.rl.expert import EXPERT_DIR, Expert, save_expert
-    from workers.rl.train import LAST_CHECKPOINT, make_trainer, train
+    from db.models import Checkpoint
 
+    keep = out / "checkpoints" / f"step-{step:010d}.pt"
+    shutil.copyfile(last, keep)
+    rel = keep.relative_to(ctx.artifact_dir).as_posix()
+    with ctx.transaction() as s:
+        known = s.scalar(
+            select(Checkpoint.id).where(Checkpoint.run_id == run_id, Checkpoint.step == step)
+        )
+        if known is None:
+            s.add(Checkpoint(run_id=run_id, step=step, path=rel,
+                             size_bytes=keep.stat().st_size, sha256=_sha256(keep)))  # fmt: skip
+        old = s.scalars(
+            select(Checkpoint)
+            .where(Checkpoint.run_id == run_id)
+            .order_by(Checkpoint.step.desc())
+            .offset(KEEP_CHECKPOINTS)
+        ).all()
+        for ck in old:
+            (ctx.artifact_dir / ck.path).unlink(missing_ok=True)
+        if old:
+            s.execute(delete(Checkpoint).where(Checkpoint.id.in_([c.id for c in old])))
+    ctx.log(f"checkpoint at step {step}")
+
+
+def run(params: TrainParams, ctx: Any) -> dict[str, Any]:
+    from db.models import GPFit, Run
+    from db.store import load_drives
+    from workers.jobs._common import driver_gp, json_safe, latest_expert_fit
+    from workers.pipeline import expert as pipeline_expert
+    from workers.pipeline.training import setup_training
+    from workers.rl.train import LAST_CHECKPOINT, train
+
+    # 1. load from the database
     with ctx.db.read() as s:
         run_row = s.get(Run, params.run_id)
         if run_row is None:
-            raise ValueError(f"run {params.run_id} does not exist")
+            raise UserError(f"run {params.run_id} does not exist")
         config = train_config(run_row.config, run_row.seed)
-        fit = None
-        if run_row.gp_fit_id is not None:
-            from db.models import GPFit
-
-            fit = s.get(GPFit, run_row.gp_fit_id)
+        fit = s.get(GPFit, run_row.gp_fit_id) if run_row.gp_fit_id is not None else None
         if fit is None:
             fit = latest_expert_fit(s, config.track, config.layout, config.layout_seed)
         if fit is None:
-            raise ValueError(
+            raise UserError(
                 f"no expert GP fit on {config.track}/{config.layout}: queue demos and gp-fit"
             )
         gp_fit_id = fit.id
         gp = driver_gp(fit)
         drives = load_drives(s, list(fit.drive_ids))
 
+    # 2. the pipeline: the expert from the database (not re-fitted; a resumed run finds it
+    # cached in its folder), the trainer, the training
     out = run_dir(ctx.artifact_dir, params.run_id)
     out.mkdir(parents=True, exist_ok=True)
-    if not (out / EXPERT_DIR / "reference.npz").is_file():
-        # The expert from the database (not re-fitted): a resumed run finds it cached.
-        import workers.sim as sim
-        from workers.rewards.reference import HumanReference
-        from workers.rl.expert import N_SAMPLE_PATHS, _road_heading_fn
-        from workers.rl.rsi import ReferenceStateSampler
-
-        track = sim.get_track(config.track)
-        reference = HumanReference.from_driver_gp(gp, track.length_m, N_SAMPLE_PATHS, config.seed)
-        rsi = ReferenceStateSampler.from_drives(
-            drives, track.length_m, config.rsi_speed_kmh, _road_heading_fn(track)
-        )
-        save_expert(Expert(reference, rsi, gp.to_bytes()), out / EXPERT_DIR)
-
+    expert = pipeline_expert.training_expert(config, out, drives=drives, gp=gp)
     with ctx.transaction() as s:
         row = s.get(Run, params.run_id)
         assert row is not None
         row.gp_fit_id = gp_fit_id
         row.status = "running"
-
     last = out / LAST_CHECKPOINT
     resume = last if last.is_file() else None
     ctx.log(
         f"{'resuming from ' + str(resume) if resume else 'starting'}; {config.total_steps} steps"
     )
-    trainer = make_trainer(config, out, meta={"run_id": str(params.run_id)})
-    original_save = trainer.save
-
-    def save_and_register(path: str | Path | None = None) -> Path:
-        target = Path(original_save(path))
-        step = int(trainer.global_step)
-        keep = out / "checkpoints" / f"step-{step:010d}.pt"
-        shutil.copyfile(target, keep)
-        rel = keep.relative_to(ctx.artifact_dir).as_posix()
-        with ctx.transaction() as s:
-            if (
-                s.scalar(
-                    select(Checkpoint.id).where(
-                        Checkpoint.run_id == params.run_id, Checkpoint.step == step
-                    )
-                )
-                is None
-            ):
-                s.add(
-                    Checkpoint(
-                        run_id=params.run_id,
-                        step=step,
-                        path=rel,
-                        size_bytes=keep.stat().st_size,
-                        sha256=_sha256(keep),
-                    )
-                )
-            old = s.scalars(
-                select(Checkpoint)
-                .where(Checkpoint.run_id == params.run_id)
-                .order_by(Checkpoint.step.desc())
-                .offset(KEEP_CHECKPOINTS)
-            ).all()
-            for ck in old:
-                (ctx.artifact_dir / ck.path).unlink(missing_ok=True)
-            if old:
-                s.execute(delete(Checkpoint).where(Checkpoint.id.in_([c.id for c in old])))
-        ctx.log(f"checkpoint at step {step}")
-        return target
-
-    trainer.save = save_and_register  # type: ignore[method-assign]
-
-    def on_metrics(row: dict[str, Any]) -> None:
-        ctx.record_metrics(int(row["global_step"]), _metric_values(row))
-
-    summary = train(
-        config,
-        out,
-        progress=lambda done, total: ctx.progress(done / max(total, 1), f"step {done}/{total}"),
-        should_stop=ctx.should_stop,
-        on_metrics=on_metrics,
-        resume=resume,
-        trainer=trainer,
-    )
+    trainer = setup_training(config, out, expert=expert, meta={"run_id": str(params.run_id)})
+    summary = train(trainer, [_JobCallback(ctx, params.run_id, out)], resume=resume)
     if not summary["finished"]:
         ctx.check_stop()  # stopped early: cancelled, or the worker is shutting down
         raise RuntimeError("training stopped early without a stop request")
-    from workers.jobs._common import json_safe
 
-    result = json_safe(
-        {
-            "global_step": summary["global_step"],
-            "updates": summary["updates"],
-            "episodes": summary["episodes"],
-            "last": summary["last"],
-        }
-    )
+    # 3. store
+    result = json_safe({k: summary[k] for k in ("global_step", "updates", "episodes", "last")})
     with ctx.transaction() as s:
         row = s.get(Run, params.run_id)
         assert row is not None

@@ -1,9 +1,19 @@
-"""Weights of the reward terms, with the paper's defaults (Methods D, eq. 1-2)."""
+"""Weights of the reward terms: the paper's (Methods D, eq. 1-2) and drivelab's default.
+
+Presets (`RewardConfig.from_preset`):
+- `paper`: the paper's four terms with c1 = 20, c2 = 100, c3 = 10 and -100 on termination.
+- `drivelab` (the default): the paper's terms and constants plus `cap_excess_torque`
+  (weight 20 per unit of scaled torque), the torque that the 100 km/h cap absorbs. Without
+  it the learner sees the same next state for every torque from ≈ 0.31 to 1 at the cap, and
+  the shipped paper-preset agent rode the cap (README, learning section).
+"""
 
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field
 from typing import Any, Literal
+
+from workers.errors import UserError
 
 RewardMode = Literal["deterministic", "stochastic"]
 
@@ -13,6 +23,11 @@ PAPER_C1_PER_M = 20.0
 PAPER_C2_STEERING = 100.0
 PAPER_C3_TORQUE = 10.0
 PAPER_TERMINATION_REWARD = -100.0
+# Per unit of scaled torque beyond the torque that holds the cap: the scale of c1 (per m).
+CAP_EXCESS_WEIGHT_PER_TORQUE = 20.0
+PresetName = Literal["paper", "drivelab"]
+PRESETS: tuple[str, ...] = ("drivelab", "paper")
+DEFAULT_PRESET: PresetName = "drivelab"
 
 
 def _paper_weights() -> dict[str, float]:
@@ -22,6 +37,19 @@ def _paper_weights() -> dict[str, float]:
         "steering_smoothness": PAPER_C2_STEERING,
         "torque_smoothness": PAPER_C3_TORQUE,
     }
+
+
+def _drivelab_weights() -> dict[str, float]:
+    return {**_paper_weights(), "cap_excess_torque": CAP_EXCESS_WEIGHT_PER_TORQUE}
+
+
+def preset_weights(name: str) -> dict[str, float]:
+    """The term weights of a preset (see the module doc)."""
+    if name == "paper":
+        return _paper_weights()
+    if name == "drivelab":
+        return _drivelab_weights()
+    raise UserError(f"unknown reward preset {name!r}; choose one of {', '.join(PRESETS)}")
 
 
 @dataclass
@@ -40,22 +68,38 @@ class RewardConfig:
     """
 
     mode: RewardMode = "deterministic"
-    weights: dict[str, float] = field(default_factory=_paper_weights)
+    weights: dict[str, float] = field(default_factory=_drivelab_weights)
     termination_reward: float = PAPER_TERMINATION_REWARD
     termination_replaces: bool = True
 
     def __post_init__(self) -> None:
         if self.mode not in ("deterministic", "stochastic"):
-            raise ValueError(
+            raise UserError(
                 f"unknown reward mode {self.mode!r}; use 'deterministic' or 'stochastic'"
             )
         from workers.rewards.terms import TERMS
 
         unknown = sorted(set(self.weights) - set(TERMS))
         if unknown:
-            raise ValueError(
+            raise UserError(
                 f"unknown reward terms {unknown}; known terms: {', '.join(sorted(TERMS))}"
             )
+
+    @classmethod
+    def from_preset(cls, name: str, mode: RewardMode = "deterministic") -> RewardConfig:
+        """`paper` or `drivelab` (the default weights), in either mode."""
+        return cls(mode=mode, weights=preset_weights(name))
+
+    def preset(self) -> str | None:
+        """The preset whose weights and termination these are, or None (custom)."""
+        for name in PRESETS:
+            if (
+                self.weights == preset_weights(name)
+                and self.termination_reward == PAPER_TERMINATION_REWARD
+                and self.termination_replaces
+            ):
+                return name
+        return None
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)

@@ -6,6 +6,7 @@ from typing import Any
 
 import numpy as np
 
+from workers.errors import UserError
 from workers.rewards.config import RewardConfig
 from workers.rewards.reference import ReferencePaths
 from workers.rewards.terms import TERMS, TermInputs
@@ -28,7 +29,7 @@ class DrivingReward:
         self.config = config or RewardConfig()
         self.reference = reference
         if self.config.mode == "deterministic" and reference.n_paths != 1:
-            raise ValueError(
+            raise UserError(
                 "the deterministic reward takes one reference path (the GP means); "
                 "pass HumanReference.paths('deterministic')"
             )

@@ -14,8 +14,7 @@ from typing import Any, Literal
 
 import numpy as np
 
-# The GP's 99 % band is mean ± 2.576 σ (two-sided normal quantile).
-Z_99 = 2.576
+from workers.errors import UserError
 
 
 def _periodic_interp(
@@ -56,9 +55,9 @@ class ReferencePaths:
         self.D = np.atleast_2d(np.asarray(self.D, dtype=np.float64))
         self.V = np.atleast_2d(np.asarray(self.V, dtype=np.float64))
         if self.D.shape != self.V.shape:
-            raise ValueError(f"D {self.D.shape} and V {self.V.shape} must have the same shape")
+            raise UserError(f"D {self.D.shape} and V {self.V.shape} must have the same shape")
         if self.grid_step_m <= 0:
-            raise ValueError("grid_step_m must be positive")
+            raise UserError("grid_step_m must be positive")
         if self.track_length_m is None:
             self.track_length_m = self.D.shape[1] * self.grid_step_m
 
@@ -98,7 +97,7 @@ class HumanReference:
         elif mode == "stochastic":
             d, v = self.D_samples, self.V_samples
         else:
-            raise ValueError(f"unknown mode {mode!r}; use 'deterministic' or 'stochastic'")
+            raise UserError(f"unknown mode {mode!r}; use 'deterministic' or 'stochastic'")
         return ReferencePaths(self.grid_step_m, d, v, self.track_length_m)
 
     def band_at(self, station_m: np.ndarray) -> dict[str, np.ndarray]:
@@ -149,10 +148,10 @@ class HumanReference:
         d_gp, v_gp = gp.D_, gp.V_
         grid = np.asarray(d_gp.grid_s_m_, dtype=np.float64)
         if not np.allclose(grid, np.asarray(v_gp.grid_s_m_)):
-            raise ValueError("the D and V fits must share one station grid")
+            raise UserError("the D and V fits must share one station grid")
         step = float(grid[1] - grid[0]) if grid.size > 1 else 1.0
         if grid[0] != 0.0:
-            raise ValueError("the GP grid must start at station 0 of the lap")
+            raise UserError("the GP grid must start at station 0 of the lap")
         length = float(track_length_m) if track_length_m is not None else grid.size * step
         return cls(
             grid_step_m=step,

@@ -12,6 +12,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from workers.sim.car import ACCEL_MAX_MPS2, DRAG_PER_M, MAX_SPEED_KMH, ROLLING_MPS2
+
+# The car is "at the cap" when the simulator's clamp held it there this step; it clamps to
+# exactly MAX_SPEED_KMH, the margin only absorbs float rounding.
+AT_CAP_MARGIN_KMH = 0.05
+
 
 @dataclass
 class TermInputs:
@@ -47,9 +53,29 @@ def torque_smoothness(x: TermInputs) -> np.ndarray:
     return -np.abs(x.torque - x.prev_torque)
 
 
+def hold_torque(speed_kmh: np.ndarray) -> np.ndarray:
+    """The torque that holds a speed against drag and rolling resistance (workers.sim.car)."""
+    v = np.asarray(speed_kmh, dtype=np.float64) / 3.6
+    return (DRAG_PER_M * v * v + ROLLING_MPS2) / ACCEL_MAX_MPS2
+
+
+def cap_excess_torque(x: TermInputs) -> np.ndarray:
+    """-(τ - τ_hold) where the speed cap absorbed the torque beyond what holds 100 km/h.
+
+    At the cap every torque between τ_hold (≈ 0.31) and 1 gives the same next state, so no
+    other term tells the learner that less throttle would do: the speed term's slope is flat
+    there and the car stays at the cap (measured in the README's learning section). This term
+    restores the slope; below the cap it is zero, so it never rewards a speed.
+    """
+    at_cap = x.speed_kmh >= MAX_SPEED_KMH - AT_CAP_MARGIN_KMH
+    excess = np.clip(x.torque - hold_torque(x.speed_kmh), 0.0, None)
+    return -np.where(at_cap, excess, 0.0)
+
+
 TERMS: dict[str, Callable[[TermInputs], np.ndarray]] = {
     "speed_match": speed_match,
     "track_position_match": track_position_match,
     "steering_smoothness": steering_smoothness,
     "torque_smoothness": torque_smoothness,
+    "cap_excess_torque": cap_excess_torque,
 }

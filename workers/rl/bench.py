@@ -39,15 +39,6 @@ def _git_commit() -> str:
         return "unknown"
 
 
-def _eval_env(config: Any, rounds: int) -> Any:
-    import workers.sim as sim
-
-    return sim.BatchedDrivingEnv(
-        1, track=config.track, layout=config.layout, layout_seed=config.layout_seed,
-        max_rounds=rounds, autoreset_mode="disabled",
-    )  # fmt: skip
-
-
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m workers.rl.bench", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)  # fmt: skip
@@ -70,15 +61,15 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--resume", type=Path, default=None)
     args = ap.parse_args(argv)
 
-    import torch
-
-    from workers.cli.train import parse_sets
+    from workers.pipeline.evaluation import evaluate_policy, evaluation_env
+    from workers.pipeline.plots import comparison_png
+    from workers.pipeline.training import setup_training
     from workers.rewards.config import RewardConfig
+    from workers.rl.callbacks import EvalCallback, FunctionCallback, TimeBudget
     from workers.rl.checkpoint import export_policy
-    from workers.rl.config import TrainConfig
-    from workers.rl.evaluate import evaluate_policy
-    from workers.rl.plots import comparison_png, learning_curve_png
-    from workers.rl.train import make_trainer
+    from workers.rl.config import TrainConfig, parse_sets
+    from workers.rl.metrics import read_metrics
+    from workers.rl.plots import learning_curve_png
 
     values: dict[str, Any] = {
         **PRESETS[args.preset],
@@ -94,20 +85,18 @@ def main(argv: list[str] | None = None) -> int:
     command = shlex.join(["python", "-m", "workers.rl.bench", *(argv or sys.argv[1:])])
     meta = {"command": command, "seed": str(args.seed), "commit": _git_commit(),
             "preset": args.preset}  # fmt: skip
-    trainer = make_trainer(config, out, meta=meta)
+    trainer = setup_training(config, out, meta=meta)
     if args.resume is not None:
         trainer.load(args.resume)
     band = trainer.human_band
-    eval_env = _eval_env(config, args.eval_rounds)
-    budget_s = args.minutes * 60.0
-    points: list[dict[str, Any]] = []
+    eval_env = evaluation_env(config.track, config.layout, config.layout_seed, args.eval_rounds)
     returns: list[float] = []
 
-    def evaluate_point() -> dict[str, Any]:
+    def evaluate_point(trainer: Any) -> dict[str, Any]:
         res = evaluate_policy(trainer.policy, eval_env, band, args.eval_rounds, "deterministic",
                               seed=0, fit_gp=False)  # fmt: skip
-        trainer.policy.train()
         recent = [r for r in returns[-20:] if r == r]
+        index = len(evaluations.points)
         point = {
             "minutes": round(trainer.elapsed_s / 60.0, 2),
             "env_steps": trainer.global_step,
@@ -117,33 +106,31 @@ def main(argv: list[str] | None = None) -> int:
         }
         # Keep the policy of every evaluation: PPO can lose a good policy later, and the
         # best evaluated one (no collision, most rounds, most D in band) is what ships.
-        point["checkpoint"] = str(trainer.save(out / "checkpoints" / f"eval-{len(points):02d}.pt"))
-        points.append(point)
-        (out / "curve.jsonl").open("a").write(json.dumps(point) + "\n")
+        point["checkpoint"] = str(trainer.save(out / "checkpoints" / f"eval-{index:02d}.pt"))
+        with (out / "curve.jsonl").open("a") as f:
+            f.write(json.dumps(point) + "\n")
         print(json.dumps(point), flush=True)
         return point
 
-    def on_metrics(row: dict[str, Any]) -> None:
+    def on_update(_trainer: Any, row: dict[str, Any]) -> None:
         ret = row.get("charts/episodic_return")
         if ret is not None:
             returns.append(float(ret))
 
-    evaluate_point()  # the untrained (or resumed) policy: the curve's first point
-    next_eval = trainer.elapsed_s + args.eval_every * 60.0
-    while trainer.elapsed_s < budget_s:
-        stop_at = min(next_eval, budget_s)
-        trainer.run(should_stop=lambda t=stop_at: trainer.elapsed_s >= t, on_metrics=on_metrics)
-        torch.set_num_threads(config.torch_threads)
-        evaluate_point()
-        next_eval += args.eval_every * 60.0
+    evaluations = EvalCallback(evaluate_point, every_minutes=args.eval_every)
+    evaluations.run_now(trainer)  # the untrained (or resumed) policy: the curve's first point
+    trainer.run(callbacks=[FunctionCallback(on_update=on_update), evaluations,
+                           TimeBudget(args.minutes)])  # fmt: skip
+    points = evaluations.points
+    if points[-1]["env_steps"] != trainer.global_step:
+        evaluations.run_now(trainer)  # the policy at the end of the budget
     ckpt = trainer.save()
-    from workers.rl.metrics import read_metrics
 
     learning_curve_png(points, out / "learning_curve.png",
                        title=f"PPO-MDN, {args.reward} reward, preset {args.preset}",
                        metrics_rows=read_metrics(out / "metrics.jsonl"))  # fmt: skip
     final: dict[str, Any] = {}
-    env = _eval_env(config, args.rounds)
+    env = evaluation_env(config.track, config.layout, config.layout_seed, args.rounds)
     for mode in ("deterministic", "stochastic"):
         res = evaluate_policy(trainer.policy, env, band, args.rounds, mode, seed=0)  # type: ignore[arg-type]
         comparison_png(res, band, out / f"comparison_{mode}.png", title=f"agent ({mode})")

@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from workers.errors import UserError
 from workers.rl.config import TrainConfig
 from workers.rl.networks import MDNActorCritic
 
@@ -49,10 +50,10 @@ def save_checkpoint(path: str | Path, state: dict[str, Any]) -> Path:
 def load_checkpoint(path: str | Path) -> dict[str, Any]:
     path = Path(path)
     if not path.is_file():
-        raise ValueError(f"no checkpoint at {path}; pass the path of a .pt file that train wrote")
+        raise UserError(f"no checkpoint at {path}; pass the path of a .pt file that train wrote")
     state = torch.load(path, map_location="cpu", weights_only=False)
     if not isinstance(state, dict) or state.get("format") != FORMAT:
-        raise ValueError(f"{path} is not a drivelab PPO checkpoint (format {FORMAT})")
+        raise UserError(f"{path} is not a drivelab PPO checkpoint (format {FORMAT})")
     return state
 
 

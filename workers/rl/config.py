@@ -5,7 +5,10 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, field, fields
 from typing import Any, Literal
 
+from workers.errors import UserError
 from workers.rewards.config import RewardConfig
+from workers.sim.core import DEFAULT_START_SPEED_KMH
+from workers.sim.start import START_SPEED_RANGE_KMH
 
 PolicyKind = Literal["mdn", "gaussian"]
 
@@ -34,14 +37,14 @@ class TrainConfig:
 
     # run
     total_steps: int = 1_000_000  # env steps (transitions), summed over the parallel cars
-    seed: int = 1
+    seed: int = 1  # seeds the policy, the optimiser, the starts and the sampling
     num_envs: int = 16  # parallel cars in one BatchedDrivingEnv (the paper used one actor)
-    torch_threads: int = 1  # while simulating: a second thread fights the simulator (measured)
-    update_threads: int = 1  # during the PPO update the simulator idles; 2 is ~1.8x faster
+    torch_threads: int = 1  # torch threads while simulating (README: "Training threads")
+    update_threads: int = 1  # torch threads in the PPO update, while the simulator idles
     # environment
-    track: str = "paper"
-    layout: str = "paper17"
-    layout_seed: int | None = None
+    track: str = "paper"  # the road (workers.sim.TRACKS)
+    layout: str = "paper17"  # the obstacle layout (workers.sim.LAYOUTS)
+    layout_seed: int | None = None  # seed of a generated layout
     max_rounds: int = 2  # truncation: two completed rounds
     reward: RewardConfig = field(default_factory=lambda: RewardConfig(mode="stochastic"))
     reference_path: str | None = None  # HumanReference .npz or expert folder; None: build
@@ -49,24 +52,24 @@ class TrainConfig:
     reward_scale: float = 0.01  # multiplies the reward the learner sees (logs: unscaled)
     # policy
     policy: PolicyKind = "mdn"  # "gaussian": a single Gaussian, for the ablation
-    n_components: int = 3
-    hidden_sizes: tuple[int, ...] = (600, 600)
+    n_components: int = 3  # Gaussians in the mixture (the paper: 3)
+    hidden_sizes: tuple[int, ...] = (600, 600)  # units of each hidden layer
     max_variance: float = 1.0 / 16.0  # the paper's sigmoid(3x) / 16
     min_variance: float = 1e-6  # numerical floor: keeps log-probs finite (float32)
     # PPO (CleanRL names)
-    learning_rate: float = 3e-4
-    anneal_lr: bool = False
-    gamma: float = 0.98
-    gae_lambda: float = 0.95
-    update_epochs: int = 5
-    clip_coef: float = 0.2
-    clip_vloss: bool = False
-    norm_adv: bool = True
-    ent_coef: float = 0.005
-    vf_coef: float = 0.5
-    max_grad_norm: float = 0.5
-    target_kl: float | None = None
-    bf16_autocast: bool = False  # bf16 trunk in the update (~2x faster on CPU), fp32 heads
+    learning_rate: float = 3e-4  # Adam step size
+    anneal_lr: bool = False  # decay the step size linearly to 0 over total_steps
+    gamma: float = 0.98  # discount factor
+    gae_lambda: float = 0.95  # GAE λ
+    update_epochs: int = 5  # passes over each batch
+    clip_coef: float = 0.2  # PPO ratio clip ε
+    clip_vloss: bool = False  # clip the value loss as well
+    norm_adv: bool = True  # normalise advantages per minibatch
+    ent_coef: float = 0.005  # entropy bonus coefficient
+    vf_coef: float = 0.5  # value loss coefficient
+    max_grad_norm: float = 0.5  # gradient norm clip, per network
+    target_kl: float | None = None  # stop an update's epochs once approx_kl exceeds it
+    bf16_autocast: bool = False  # bf16 MLP trunks in the update (README: speed), fp32 heads
     # batch size (Algorithm 1)
     batch_size: int = 512  # B, transitions per update (initial value when dynamic)
     minibatch_size: int = 256  # MB
@@ -76,11 +79,11 @@ class TrainConfig:
     reset_after_update: bool = False  # Algorithm 1 with one actor resets; see DESIGN notes
     # reference state initialisation
     rsi: bool = True  # False: the no-RSI ablation (start line, fixed start speed)
-    rsi_speed_kmh: tuple[float, float] = (30.0, 90.0)
-    start_speed_kmh: float = 60.0  # start speed without RSI
+    rsi_speed_kmh: tuple[float, float] = START_SPEED_RANGE_KMH
+    start_speed_kmh: float = DEFAULT_START_SPEED_KMH  # start speed without RSI
     # bookkeeping
-    checkpoint_every_updates: int = 25
-    log_every_updates: int = 1
+    checkpoint_every_updates: int = 25  # and all cars start new episodes (exact resume)
+    log_every_updates: int = 1  # metrics.jsonl gets every n-th update
 
     def __post_init__(self) -> None:
         if isinstance(self.reward, dict):
@@ -88,20 +91,20 @@ class TrainConfig:
         self.hidden_sizes = tuple(int(h) for h in self.hidden_sizes)
         self.rsi_speed_kmh = (float(self.rsi_speed_kmh[0]), float(self.rsi_speed_kmh[1]))
         if self.policy not in ("mdn", "gaussian"):
-            raise ValueError(f"unknown policy {self.policy!r}; use 'mdn' or 'gaussian'")
+            raise UserError(f"unknown policy {self.policy!r}; use 'mdn' or 'gaussian'")
         if self.policy == "gaussian":
             self.n_components = 1
         if self.minibatch_size % self.num_envs != 0:
-            raise ValueError(
+            raise UserError(
                 f"minibatch_size {self.minibatch_size} must be a multiple of num_envs "
                 f"{self.num_envs} (the batch grows in whole minibatches); e.g. num_envs 16"
             )
         if self.batch_size % self.minibatch_size != 0:
-            raise ValueError("batch_size must be a multiple of minibatch_size")
+            raise UserError("batch_size must be a multiple of minibatch_size")
         if self.total_steps <= 0:
-            raise ValueError("total_steps must be positive")
+            raise UserError("total_steps must be positive")
         if not 0.0 < self.rsi_speed_kmh[0] <= self.rsi_speed_kmh[1]:
-            raise ValueError("rsi_speed_kmh must be (low, high) with 0 < low <= high")
+            raise UserError("rsi_speed_kmh must be (low, high) with 0 < low <= high")
 
     def to_dict(self) -> dict[str, Any]:
         d = asdict(self)
@@ -114,5 +117,21 @@ class TrainConfig:
         known = {f.name for f in fields(cls)}
         unknown = sorted(set(data) - known)
         if unknown:
-            raise ValueError(f"unknown training options {unknown}; known: {sorted(known)}")
+            raise UserError(f"unknown training options {unknown}; known: {sorted(known)}")
         return cls(**data)
+
+
+def parse_sets(items: list[str]) -> dict[str, Any]:
+    """`KEY=VALUE` overrides of TrainConfig fields; VALUE is JSON, else a bare string."""
+    import json
+
+    out: dict[str, Any] = {}
+    for item in items:
+        if "=" not in item:
+            raise UserError(f"--set {item!r}: write KEY=VALUE, e.g. --set ent_coef=0.01")
+        key, raw = item.split("=", 1)
+        try:
+            out[key.strip()] = json.loads(raw)
+        except json.JSONDecodeError:
+            out[key.strip()] = raw  # a bare string such as a path
+    return out

@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
+from typing import Any
 
 import numpy as np
 import torch
@@ -27,18 +28,25 @@ class PPOBatch:
         return int(self.obs.shape[0])
 
 
-@dataclass
+@dataclass(frozen=True)
 class PPOHyper:
-    update_epochs: int = 5
-    minibatch_size: int = 256
-    clip_coef: float = 0.2
-    clip_vloss: bool = False
-    norm_adv: bool = True
-    ent_coef: float = 0.005
-    vf_coef: float = 0.5
-    max_grad_norm: float = 0.5
-    target_kl: float | None = None
-    bf16_autocast: bool = False  # ~2x faster update on CPU; heads and log-probs stay fp32
+    """What the update reads of the training config. No defaults here: TrainConfig owns
+    every value (`PPOHyper.from_config`)."""
+
+    update_epochs: int
+    minibatch_size: int
+    clip_coef: float
+    clip_vloss: bool
+    norm_adv: bool
+    ent_coef: float
+    vf_coef: float
+    max_grad_norm: float
+    target_kl: float | None
+    bf16_autocast: bool  # bf16 trunk; heads and log-probs stay fp32
+
+    @classmethod
+    def from_config(cls, config: Any) -> PPOHyper:
+        return cls(**{f.name: getattr(config, f.name) for f in fields(cls)})
 
 
 def explained_variance(y_pred: np.ndarray, y_true: np.ndarray) -> float:

@@ -13,7 +13,8 @@ from typing import Any
 
 import numpy as np
 
-DEFAULT_SPEED_RANGE_KMH = (30.0, 90.0)
+
+from workers.sim.start import START_SPEED_RANGE_KMH as DEFAULT_SPEED_RANGE_KMH
 
 
 class ReferenceStateSampler:

@@ -1,7 +1,8 @@
 """PPO-MDN training: one readable loop (rollout -> GAE -> PPO update -> log/checkpoint).
 
-`train()` is the entry point for the CLI and the job service; `Trainer` holds the state
-that a checkpoint saves and restores.
+`Trainer` holds the state that a checkpoint saves and restores; `train()` runs one to the
+end with callbacks (workers.rl.callbacks). The trainer knows the env API and the reward
+protocol only: `workers.pipeline.training` builds the real env, reward and expert.
 """
 
 from __future__ import annotations
@@ -9,7 +10,7 @@ from __future__ import annotations
 import json
 import math
 import time
-from collections.abc import Callable
+from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
@@ -17,6 +18,7 @@ import numpy as np
 import torch
 
 from workers.rl.batch_size import DynamicBatchSize
+from workers.rl.callbacks import Callback, CallbackList
 from workers.rl.checkpoint import (
     load_checkpoint,
     policy_from_config,
@@ -28,12 +30,9 @@ from workers.rl.config import TrainConfig
 from workers.rl.gae import compute_gae
 from workers.rl.metrics import MetricsWriter
 from workers.rl.ppo import PPOBatch, PPOHyper, ppo_update
-from workers.rl.rollout import END_REASONS, EpisodeTracker, collect_rollout
+from workers.rl.rollout import EpisodeTracker, collect_rollout
+from workers.sim.core import END_REASONS
 from workers.rl.rsi import ReferenceStateSampler
-
-ProgressFn = Callable[[int, int], None]  # (env steps done, total env steps)
-StopFn = Callable[[], bool]
-MetricsFn = Callable[[dict[str, Any]], None]
 
 LAST_CHECKPOINT = "checkpoints/last.pt"
 METRICS_FILE = "metrics.jsonl"
@@ -82,18 +81,7 @@ class Trainer:
         )
         self.np_rng = np.random.default_rng(config.seed)
         self.gen = torch.Generator().manual_seed(config.seed)
-        self.hp = PPOHyper(
-            update_epochs=config.update_epochs,
-            minibatch_size=config.minibatch_size,
-            clip_coef=config.clip_coef,
-            clip_vloss=config.clip_vloss,
-            norm_adv=config.norm_adv,
-            ent_coef=config.ent_coef,
-            vf_coef=config.vf_coef,
-            max_grad_norm=config.max_grad_norm,
-            target_kl=config.target_kl,
-            bf16_autocast=config.bf16_autocast,
-        )
+        self.hp = PPOHyper.from_config(config)
         self.global_step = 0
         self.update = 0
         self.episodes = 0
@@ -103,6 +91,7 @@ class Trainer:
         self.obs: np.ndarray | None = None
         self.last_metrics: dict[str, Any] = {}
         self.saved_update = -1  # update count of the newest checkpoint written
+        self.callbacks = CallbackList()  # those of the current run(); save() tells them
 
     # --- environment resets -------------------------------------------------------------
     def _reset_options(self, mask: np.ndarray) -> dict[str, Any]:
@@ -156,8 +145,12 @@ class Trainer:
         }
 
     def save(self, path: str | Path | None = None) -> Path:
+        """Write a checkpoint (default: checkpoints/last.pt); callbacks' on_checkpoint see
+        the regular ones (those at the default path)."""
         target = save_checkpoint(path or self.out_dir / LAST_CHECKPOINT, self.state())
-        self.saved_update = self.update
+        if path is None:
+            self.saved_update = self.update
+            self.callbacks.on_checkpoint(self, target)
         return target
 
     def load(self, path: str | Path) -> None:
@@ -261,28 +254,27 @@ class Trainer:
         return row
 
     def run(
-        self,
-        until_step: int | None = None,
-        progress: ProgressFn | None = None,
-        should_stop: StopFn | None = None,
-        on_metrics: MetricsFn | None = None,
+        self, until_step: int | None = None, callbacks: Iterable[Callback] | None = None
     ) -> bool:
-        """Train until `until_step` (default: config.total_steps); False if stopped early."""
+        """Train until `until_step` (default: config.total_steps); False if a callback's
+        should_stop ended it early (a checkpoint is saved then)."""
         cfg = self.config
+        if callbacks is not None:
+            self.callbacks = CallbackList(callbacks)
         target = cfg.total_steps if until_step is None else min(until_step, cfg.total_steps)
         torch.set_num_threads(cfg.torch_threads)
+        self.callbacks.on_training_start(self)
         while self.global_step < target:
-            if should_stop is not None and should_stop():
+            if self.callbacks.should_stop(self):
                 if self.saved_update != self.update:
                     self.save()
                 return False
             row = self.iteration()
             if self.update % cfg.log_every_updates == 0:
                 self.metrics.write(row)
-            if on_metrics is not None:
-                on_metrics(row)
-            if progress is not None:
-                progress(self.global_step, cfg.total_steps)
+            self.callbacks.on_update(self, row)
+            # A callback may have evaluated the policy with other thread settings.
+            torch.set_num_threads(cfg.torch_threads)
             if self.update % cfg.checkpoint_every_updates == 0:
                 self.save()
                 self.reset_all()
@@ -291,67 +283,25 @@ class Trainer:
         return True
 
 
-def build_env(config: TrainConfig, reward_fn: Any, num_envs: int | None = None) -> Any:
-    """The real batched simulator with the reward plugged in and autoreset off."""
-    import workers.sim as sim
-
-    return sim.BatchedDrivingEnv(
-        num_envs or config.num_envs,
-        track=config.track,
-        layout=config.layout,
-        layout_seed=config.layout_seed,
-        reward_fn=reward_fn,
-        max_rounds=config.max_rounds,
-        autoreset_mode="disabled",
-    )
-
-
-def make_trainer(
-    config: TrainConfig, out_dir: str | Path, meta: dict[str, str] | None = None
-) -> Trainer:
-    """A Trainer on the real simulator, with the expert reference and RSI built or loaded."""
-    from workers.rewards import DrivingReward
-    from workers.rl.expert import expert_setup
-
-    expert = expert_setup(config, Path(out_dir))
-    reference = expert.reference
-    reward_fn = DrivingReward(reference.paths(config.reward.mode), config.reward)
-    env = build_env(config, reward_fn)
-    band: dict[str, Any] = {
-        "grid_step_m": reference.grid_step_m,
-        "track_length_m": reference.track_length_m,
-        "D_mean": reference.D_mean.astype(np.float32),
-        "D_std": reference.D_std.astype(np.float32),
-        "V_mean": reference.V_mean.astype(np.float32),
-        "V_std": reference.V_std.astype(np.float32),
-    }
-    if expert.human_gp is not None:
-        band["human_gp"] = expert.human_gp  # DriverGP bytes: evaluation compares GP to GP
-    return Trainer(config, out_dir, env, expert.rsi if config.rsi else None, band, meta)
-
-
 def train(
-    config: TrainConfig,
-    out_dir: str | Path,
-    progress: ProgressFn | None = None,
-    should_stop: StopFn | None = None,
-    on_metrics: MetricsFn | None = None,
+    trainer: Trainer,
+    callbacks: Iterable[Callback] = (),
     resume: str | Path | None = None,
-    trainer: Trainer | None = None,
 ) -> dict[str, Any]:
-    """Train a PPO-MDN agent; returns a summary (also written to out_dir/summary.json).
+    """Train a prepared Trainer to its config's total_steps; returns a summary (also written
+    to summary.json in its output folder).
 
     `resume`: a checkpoint to continue from exactly (same weights, optimiser, batch size,
     RNG, step count); `config.total_steps` may be raised to train longer.
-    `trainer`: a prepared Trainer (tests use a fake env); default: the real simulator.
+    The real simulator's Trainer comes from `workers.pipeline.training.setup_training`;
+    tests pass one on a fake env.
     """
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    trainer = trainer or make_trainer(config, out)
+    config = trainer.config
+    out = trainer.out_dir
     if resume is not None:
         trainer.load(resume)
     (out / "config.json").write_text(json.dumps(config.to_dict(), indent=2))
-    finished = trainer.run(progress=progress, should_stop=should_stop, on_metrics=on_metrics)
+    finished = trainer.run(callbacks=callbacks)
     ckpt = trainer.out_dir / LAST_CHECKPOINT
     if trainer.saved_update != trainer.update:
         # Not at a checkpoint boundary: save now (a resume then starts fresh episodes).
@@ -373,4 +323,5 @@ def train(
         },
     }
     (out / "summary.json").write_text(json.dumps(summary, indent=2))
+    trainer.callbacks.on_training_end(trainer)
     return summary

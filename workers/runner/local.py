@@ -17,11 +17,8 @@ import time
 from dataclasses import dataclass
 from typing import Any
 
-from sqlalchemy import update
-
 from db import open_database, queue
 from db.engine import Database
-from db.models import Job
 from workers.runner.context import JobContext
 from workers.runner.execute import execute
 
@@ -133,26 +130,6 @@ def _child_main(url: str, slot: int, settings: WorkerSettings) -> None:
         db.dispose()
 
 
-def release_jobs_of(db: Database, worker_ids: list[str], reason: str) -> list[int]:
-    """Put running jobs of these (stopped) workers back in the queue; no attempt used."""
-    if not worker_ids:
-        return []
-    with db.write() as s:
-        ids = list(
-            s.scalars(
-                update(Job)
-                .where(Job.status == "running", Job.worker_id.in_(worker_ids))
-                .values(status="queued", worker_id=None, attempts=Job.attempts - 1, message=reason)
-                .returning(Job.id)
-            )
-        )
-        for job_id in ids:
-            job = s.get(Job, job_id, populate_existing=True)
-            if job is not None:
-                s.add(queue.job_event(job))
-        return ids
-
-
 class WorkerPool:
     """N worker processes (spawned, so the parent's threads and connections stay its own)."""
 
@@ -193,8 +170,11 @@ class WorkerPool:
                     if proc.is_alive() or self._stopping.is_set():
                         continue
                     dead = f"{socket.gethostname()}:{proc.pid}:{slot}"
-                    # Its job (if any) goes back at once rather than after the timeout.
-                    release_jobs_of(db, [dead], f"worker {dead} exited ({proc.exitcode})")
+                    # Its job (if any) goes back at once rather than after the timeout; the
+                    # attempt counts, so a job that kills its worker does not run forever.
+                    queue.release_workers(
+                        db, [dead], f"worker {dead} exited ({proc.exitcode})", crashed=True
+                    )
                     if self.settings.max_jobs is None and not self.settings.exit_when_idle:
                         self._spawn(slot)
         finally:
@@ -225,6 +205,8 @@ class WorkerPool:
             self._monitor.join(timeout=5)
         db = open_database(self.url, migrate=False)
         try:
-            return release_jobs_of(db, sorted(self._seen), "worker pool stopped; requeued")
+            return queue.release_workers(
+                db, sorted(self._seen), "worker pool stopped; requeued", crashed=False
+            )
         finally:
             db.dispose()

@@ -17,7 +17,7 @@ import time
 from typing import Any
 
 from db import open_database, queue
-from workers.runner.local import WorkerSettings, release_jobs_of
+from workers.runner.local import WorkerSettings
 
 # Environment that tasks need to see the same database and job kinds as the driver.
 FORWARDED_ENV = ("DRIVELAB_DB_URL", "DRIVELAB_HOME", "DRIVELAB_JOB_MODULES", "PYTHONPATH")
@@ -42,29 +42,6 @@ def _task(url: str, claimed: dict[str, Any], worker_id: str, settings: WorkerSet
         )
     finally:
         db.dispose()
-
-
-def requeue_lost(db: Any, job_id: int, worker_id: str, reason: str) -> str:
-    """The task died: requeue while attempts remain (an attempt was used), else fail."""
-    from sqlalchemy import select
-
-    from db.models import Job, utcnow
-
-    with db.write() as s:
-        job = s.scalar(
-            select(Job).where(Job.id == job_id, Job.status == "running", Job.worker_id == worker_id)
-        )
-        if job is None:
-            return "gone"  # already finished (e.g. a hard cancel) or taken over
-        job.worker_id = None
-        if job.attempts < job.max_attempts:
-            job.status, job.message = "queued", f"{reason}; requeued"
-        else:
-            job.status, job.error = "failed", f"{reason}; gave up after {job.attempts} attempts"
-            job.finished_at = utcnow()
-        s.flush()
-        s.add(queue.job_event(job))
-        return job.status
 
 
 def run_ray(
@@ -127,7 +104,9 @@ def run_ray(
                 try:
                     ray.get(ref)
                 except RayError as exc:
-                    requeue_lost(db, job_id, worker_id, f"ray task failed: {type(exc).__name__}")
+                    queue.requeue_lost(
+                        db, job_id, worker_id, f"ray task failed: {type(exc).__name__}"
+                    )
                 done += 1
                 if settings.max_jobs is not None and done >= settings.max_jobs:
                     stop.set()
@@ -135,7 +114,9 @@ def run_ray(
         for ref in inflight:
             ray.cancel(ref, force=True)
         # Whatever was still running goes back to the queue, without using an attempt.
-        release_jobs_of(db, [w for _, w in inflight.values()], "ray worker stopped; requeued")
+        queue.release_workers(
+            db, [w for _, w in inflight.values()], "ray worker stopped; requeued", crashed=False
+        )
         db.dispose()
         ray.shutdown()
     return done

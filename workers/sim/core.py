@@ -8,6 +8,7 @@ obstacle collisions are detected by pymunk, queried only for cars near a barrica
 from __future__ import annotations
 
 from dataclasses import dataclass
+from enum import StrEnum
 
 import numpy as np
 import pymunk
@@ -28,18 +29,27 @@ from workers.sim.tracks import get_track
 MIN_SPEED_KMH = 5.0  # slower than this ends the episode
 WRONG_WAY_RAD = np.pi / 2  # heading this far from the road's direction ends the episode
 DEFAULT_START_SPEED_KMH = 60.0
-END_REASONS = ("collision", "off_road", "wrong_way", "too_slow", "rounds_completed")
+
+
+class EndReason(StrEnum):
+    """Why an episode ended (`info["end_reason"]`; "" while it runs). Listed by priority:
+    when several happen in one step, the first listed is reported."""
+
+    COLLISION = "collision"
+    OFF_ROAD = "off_road"
+    WRONG_WAY = "wrong_way"
+    TOO_SLOW = "too_slow"
+    ROUNDS_COMPLETED = "rounds_completed"  # truncation, not a failure
+
+
+END_REASONS: tuple[str, ...] = tuple(r.value for r in EndReason)
 # A pymunk query is needed only when the car's and a barricade's bounding circles overlap.
 NEAR_OBSTACLE_M = (
     np.hypot(CAR_LENGTH_M, CAR_WIDTH_M) / 2 + np.hypot(BARRICADE_LENGTH_M, BARRICADE_WIDTH_M) / 2
 ) + 0.1
-PARALLEL_MIN_CARS = 8
+PARALLEL_MIN_CARS = 8  # below this, threading costs more than it saves
 # pymunk collision categories: the car collides with barricades only, never road edges.
-CAT_OBSTACLE, CAT_EDGE, CAT_CAR = (
-    0b001,
-    0b010,
-    0b100,
-)  # below this, threading costs more than it saves
+CAT_OBSTACLE, CAT_EDGE, CAT_CAR = 0b001, 0b010, 0b100
 
 
 @dataclass
@@ -289,19 +299,19 @@ class SimCore:
 
         speed_kmh = self.v * 3.6
         reason = np.full(self.n, "", dtype=object)
-        # Priority when several happen at once: the physical event first.
+        # Priority when several happen at once: the physical event first (later wins).
         checks = (
-            ("too_slow", speed_kmh < MIN_SPEED_KMH),
-            ("wrong_way", np.abs(self.rel_heading) > WRONG_WAY_RAD),
-            ("off_road", np.abs(self.track_pos) > HALF_ROAD_M),
-            ("collision", collided),
+            (EndReason.TOO_SLOW, speed_kmh < MIN_SPEED_KMH),
+            (EndReason.WRONG_WAY, np.abs(self.rel_heading) > WRONG_WAY_RAD),
+            (EndReason.OFF_ROAD, np.abs(self.track_pos) > HALF_ROAD_M),
+            (EndReason.COLLISION, collided),
         )
         for name, hit in checks:
-            reason[hit & active] = name
+            reason[hit & active] = name.value
         terminated = (reason != "") & active
         rounds = self.rounds_completed()
         truncated = active & ~terminated & (rounds >= self.max_rounds)
-        reason[truncated] = "rounds_completed"
+        reason[truncated] = EndReason.ROUNDS_COMPLETED.value
 
         reward = np.zeros(self.n)
         terms: dict[str, np.ndarray] = {}
@@ -364,12 +374,3 @@ class SimCore:
         else:
             info["end_reason"] = np.full(self.n, "", dtype=object)
         return info
-
-
-def default_start(n: int) -> StartState:
-    return StartState(
-        station_m=np.zeros(n),
-        track_position_m=np.full(n, RIGHT_LANE_CENTER_M),
-        speed_kmh=np.full(n, DEFAULT_START_SPEED_KMH),
-        heading_rad=np.zeros(n),
-    )

@@ -12,7 +12,8 @@ from workers.sim.track import RIGHT_LANE_CENTER_M, Track
 
 START_KEYS = ("station_m", "track_position_m", "speed_kmh", "heading_rad")
 OPTION_KEYS = (*START_KEYS, "random_start", "reset_mask")
-RANDOM_SPEED_KMH = (30.0, 90.0)
+# The paper's U(30, 90) km/h: random starts here, reference state initialisation in rl.
+START_SPEED_RANGE_KMH = (30.0, 90.0)
 RANDOM_CLEARANCE_M = 15.0  # a random start keeps this far from barricades in its lane
 
 
@@ -50,7 +51,7 @@ def start_from_options(
                     break
                 stations[bad] = rng.uniform(0.0, track.length_m, size=int(bad.sum()))
         defaults["station_m"] = stations
-        defaults["speed_kmh"] = rng.uniform(*RANDOM_SPEED_KMH, size=n)
+        defaults["speed_kmh"] = rng.uniform(*START_SPEED_RANGE_KMH, size=n)
     values = {}
     for key in START_KEYS:
         raw = options.get(key, defaults[key])

@@ -1,4 +1,4 @@
-"""change counters of runs and metric series, kept by triggers (SQLite)
+"""change counters of runs and metric series, kept by triggers (SQLite and PostgreSQL)
 
 Revision ID: 0003
 Revises: 0002
@@ -25,11 +25,13 @@ def upgrade() -> None:
         sa.Column("rev", sa.Integer(), nullable=False),
         sa.PrimaryKeyConstraint("name"),
     )
-    if op.get_bind().dialect.name == "sqlite":
-        revisions.create_triggers(op.execute)
+    dialect = op.get_bind().dialect.name
+    if dialect in ("sqlite", "postgresql"):
+        revisions.create_triggers(op.execute, dialect)
 
 
 def downgrade() -> None:
-    if op.get_bind().dialect.name == "sqlite":
-        revisions.drop_triggers(op.execute)
+    dialect = op.get_bind().dialect.name
+    if dialect in ("sqlite", "postgresql"):
+        revisions.drop_triggers(op.execute, dialect)
     op.drop_table("revisions")

@@ -1,0 +1,69 @@
+"""The OpenAPI schema, completed: every status a route can answer, with the one error body.
+
+Routes declare their own particular statuses (a 409, a 415) with `errors.responses`; the
+ones that follow from a route's shape are added here, so no route can forget them: 404 where
+a path names something, 422 where there is any input, 413 where there is a body. FastAPI's
+own 422 schema (`HTTPValidationError`) is replaced by the error body every answer uses.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from fastapi import FastAPI
+from fastapi.openapi.utils import get_openapi
+
+from backend.errors import _DESCRIPTIONS
+from backend.schemas import ErrorBody
+
+_REF = "#/components/schemas/ErrorBody"
+_METHODS = ("get", "post", "put", "patch", "delete")
+
+
+def _error_response(code: int) -> dict[str, Any]:
+    return {
+        "description": _DESCRIPTIONS[code],
+        "content": {"application/json": {"schema": {"$ref": _REF}}},
+    }
+
+
+def complete(schema: dict[str, Any]) -> dict[str, Any]:
+    for item in schema.get("paths", {}).values():
+        for method in _METHODS:
+            op = item.get(method)
+            if op is None:
+                continue
+            params = op.get("parameters", [])
+            out = op.setdefault("responses", {})
+            if any(p.get("in") == "path" for p in params):
+                out.setdefault("404", _error_response(404))
+            if params or "requestBody" in op:
+                out["422"] = _error_response(422)
+            if "requestBody" in op:
+                out.setdefault("413", _error_response(413))
+    comps = schema.setdefault("components", {}).setdefault("schemas", {})
+    for name in ("HTTPValidationError", "ValidationError"):
+        comps.pop(name, None)
+    if "ErrorBody" not in comps:
+        comps["ErrorBody"] = ErrorBody.model_json_schema(
+            ref_template="#/components/schemas/{model}"
+        )
+        for name, sub in comps["ErrorBody"].pop("$defs", {}).items():
+            comps.setdefault(name, sub)
+    return schema
+
+
+def install(app: FastAPI) -> None:
+    def openapi() -> dict[str, Any]:
+        if app.openapi_schema is None:
+            app.openapi_schema = complete(
+                get_openapi(
+                    title=app.title,
+                    version=app.version,
+                    summary=app.summary,
+                    routes=app.routes,
+                )
+            )
+        return app.openapi_schema
+
+    app.openapi = openapi  # type: ignore[method-assign]

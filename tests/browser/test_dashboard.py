@@ -1,0 +1,275 @@
+"""The dashboard in a real browser, against a real `drivelab serve` (tests/browser/conftest.py).
+
+One server, one browser for the module. The pipeline's slow part (synthetic demos and their
+GP fit) is queued by the first test and runs in the server's worker while the page tests run.
+"""
+
+from __future__ import annotations
+
+import re
+import time
+from collections.abc import Callable, Iterator
+from typing import Any
+
+import httpx
+import pytest
+
+from tests.browser.conftest import LiveServer, screenshot, watched_page
+
+WAIT_S = 120.0
+PAGES = ["/overview", "/new", "/compare", "/human", "/demos"]
+
+
+def _wait(check: Callable[[], Any], what: str, timeout_s: float = WAIT_S) -> Any:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        value = check()
+        if value:
+            return value
+        time.sleep(0.25)
+    raise AssertionError(f"timed out after {timeout_s} s waiting for {what}")
+
+
+@pytest.fixture(scope="module")
+def api(live_server: LiveServer) -> Iterator[httpx.Client]:
+    with httpx.Client(
+        base_url=live_server.url,
+        headers={"Authorization": f"Bearer {live_server.token}"},
+        timeout=30,
+    ) as c:
+        yield c
+
+
+@pytest.fixture(scope="module")
+def queued_fit(api: httpx.Client) -> dict[str, int]:
+    """Small synthetic demos and their GP fit, queued now, finished later (see `gp_fit`)."""
+    demos = api.post(
+        "/api/jobs",
+        json={"kind": "demos", "params": {"participants": 2, "rounds": 3, "practice_rounds": 0}},
+    )
+    assert demos.status_code == 201, demos.text
+    fit = api.post(
+        "/api/jobs", json={"kind": "gp-fit", "params": {}, "after_job_id": demos.json()["id"]}
+    )
+    assert fit.status_code == 201, fit.text
+    return {"demos": demos.json()["id"], "fit": fit.json()["id"]}
+
+
+@pytest.fixture(scope="module")
+def gp_fit(api: httpx.Client, queued_fit: dict[str, int]) -> int:
+    def done() -> dict[str, Any] | None:
+        job = api.get(f"/api/jobs/{queued_fit['fit']}").json()
+        assert job["status"] not in ("failed", "cancelled"), api.get(
+            f"/api/jobs/{queued_fit['fit']}/logs"
+        ).text
+        return job if job["status"] == "succeeded" else None
+
+    _wait(done, "the demos and their GP fit")
+    return int(api.get("/api/gp-fits").json()["items"][0]["id"])
+
+
+def _leaks(page: Any, token: str) -> list[str]:
+    found = []
+    if token in page.url:
+        found.append(f"URL {page.url}")
+    if token in page.content():
+        found.append(f"HTML of {page.url}")
+    storage = page.evaluate(
+        "() => JSON.stringify([Object.entries(localStorage), Object.entries(sessionStorage),"
+        " document.cookie])"
+    )
+    if token in storage:
+        found.append(f"storage or readable cookies of {page.url}")
+    return found
+
+
+def test_sign_in_page_then_sign_out(
+    browser: Any, live_server: LiveServer, queued_fit: dict[str, int]
+) -> None:
+    context = browser.new_context(base_url=live_server.url)
+    page = watched_page(context)
+    page.watch.allow(401)  # the wrong token, on purpose
+    try:
+        page.goto("/demos?driver=x")
+        page.wait_for_url(re.compile(r"/\?next="))  # no session: to the sign-in page
+        assert page.locator("input[type=password]").is_visible()
+        page.fill("#token", "not-the-token-0123456789")
+        page.click("button[type=submit]")
+        page.wait_for_selector("#token-error:text('wrong admin token')")
+        page.fill("#token", live_server.token)
+        page.click("button[type=submit]")
+        page.wait_for_url(re.compile(r"/demos\?driver=x$"))  # back where it was going
+        page.wait_for_selector("body[data-ready]")
+        cookies = {c["name"]: c for c in context.cookies()}
+        assert (
+            cookies["drivelab_session"]["httpOnly"]
+            and cookies["drivelab_session"]["sameSite"] == "Strict"
+        )
+        assert cookies["drivelab_session"]["value"] != live_server.token
+        assert _leaks(page, live_server.token) == []
+        page.goto("/")
+        page.wait_for_url(re.compile(r"/overview$"))  # signed in: `/` goes on
+        page.click("button.sign-out")
+        page.wait_for_url(re.compile(r"/$"))
+        assert page.locator("input[type=password]").is_visible()
+        assert context.request.get("/api/runs").status == 401
+        page.watch.check()
+    finally:
+        context.close()
+
+
+def test_pages_load_clean_on_an_empty_database(
+    signed_in_page: Any, live_server: LiveServer
+) -> None:
+    page = signed_in_page
+    for path in PAGES:
+        page.goto(path)
+        page.wait_for_selector("body[data-ready]")  # the page finished loading and is live
+        assert page.locator("header.shell nav a[href='/overview']").count() == 1
+        assert _leaks(page, live_server.token) == []
+    page.goto("/overview")
+    page.wait_for_selector("#runs .empty")
+    assert "Create a run" in page.inner_text("#runs")
+
+
+def test_bad_form_value_shows_the_api_message(signed_in_page: Any) -> None:
+    page = signed_in_page
+    page.watch.allow(422)
+    page.goto("/new")
+    page.fill("#demos-participants", "99")
+    page.click("#demos-form button[type=submit]")
+    error = page.locator("#demos-form .field[data-field=participants] .field-error")
+    error.wait_for()
+    page.wait_for_function(
+        "() => document.querySelector('#demos-form .field[data-field=participants] .field-error')"
+        ".textContent.includes('12')"
+    )
+    assert "less than or equal to 12" in error.inner_text()
+    # A run form field nested in the config names its field too.
+    page.fill("#run-total_steps", "0")
+    page.fill("#run-name", "bad")
+    page.click("#run-form button[type=submit]")
+    page.wait_for_selector("#run-form .field[data-field=total_steps] .field-error:not(:empty)")
+
+
+def test_csv_upload_with_a_bad_line_shows_the_line(signed_in_page: Any, api: httpx.Client) -> None:
+    page = signed_in_page
+    page.watch.allow(422)
+    header = (
+        "driver,source,track,layout,layout_seed,round,practice,t_s,s_m,lap,x_m,y_m,"
+        "heading_rad,D_m,V_kmh,steering,torque"
+    )
+    good = "pat,person,paper,paper17,0,1,false,0.0,0.0,0,0.0,0.0,0.0,3.0,60.0,0.0,0.1"
+    bad = "pat,person,paper,paper17,0,1,false,0.1,1.7,0,1.7,0.0,0.0,3.0,fast,0.0,0.1"
+    page.goto("/demos")
+    page.wait_for_selector("body[data-ready]")
+    page.set_input_files(
+        "#csv-file",
+        files=[
+            {
+                "name": "bad.csv",
+                "mimeType": "text/csv",
+                "buffer": f"{header}\n{good}\n{bad}\n".encode(),
+            }
+        ],
+    )
+    page.click("#upload-form button[type=submit]")
+    page.wait_for_selector("#upload-error span")
+    message = page.inner_text("#upload-error")
+    assert "line 3" in message and "V_kmh" in message, message
+    assert api.get("/api/drives", params={"driver": "pat"}).json()["total"] == 0
+
+
+def test_gp_panel_draws_its_band(signed_in_page: Any, gp_fit: int) -> None:
+    page = signed_in_page
+    page.goto(f"/human?fit={gp_fit}")
+    page.wait_for_function("() => window.__drivelab?.panels?.V?.uplot")
+    band = page.evaluate(
+        """() => ['D', 'V'].map((k) => {
+            const u = window.__drivelab.panels[k].uplot;
+            const [x, up, lo] = u.data;
+            const pairs = x.map((_, i) => [up[i], lo[i]])
+                .filter(([a, b]) => a !== null && b !== null);
+            return {bands: u.bands.length, n: pairs.length,
+                    ordered: pairs.every(([a, b]) => a > b), width: u.width};
+        })"""
+    )
+    for panel in band:
+        assert panel["bands"] == 1 and panel["n"] >= 100 and panel["ordered"], band
+    # The band's fill is on the canvas: count pixels of its colour (light blue).
+    filled = page.evaluate(
+        """() => {
+            const c = document.querySelector('#panel-D canvas');
+            const d = c.getContext('2d').getImageData(0, 0, c.width, c.height).data;
+            let n = 0;
+            for (let i = 0; i < d.length; i += 4)
+                if (d[i + 2] > d[i] + 12 && d[i + 3] > 0 && d[i] > 150) n++;
+            return n / (c.width * c.height);
+        }"""
+    )
+    assert filled > 0.02, filled
+    page.click("#samples")
+    page.wait_for_function(
+        "() => window.__drivelab.panels.D.series"
+        ".filter((s) => s.startsWith('sample')).length === 100"
+    )
+    screenshot(page, "human")
+
+
+def test_run_from_the_form_trains_live_and_cancels_from_the_page(
+    signed_in_page: Any, api: httpx.Client, gp_fit: int, live_server: LiveServer
+) -> None:
+    page = signed_in_page
+    page.goto("/new")
+    page.wait_for_selector("body[data-ready]")
+    page.select_option("#run-experiment", "__new__")
+    page.fill("#run-experiment-name", "browser-test")
+    page.fill("#run-name", "tiny")
+    page.fill("#run-total_steps", "200000")
+    page.fill("#run-num_envs", "2")
+    page.click("details.advanced summary")
+    # Small fixed batches: an update every few seconds, so that the curve grows quickly.
+    for name, value in (("batch_size", "128"), ("minibatch_size", "64"), ("update_epochs", "1")):
+        page.fill(f"#ov-{name}", value)
+    page.select_option("#ov-dynamic_batch", "false")
+    page.select_option("#ov-update_on_completed_rounds", "false")
+    page.click("#run-form button[type=submit]")
+    page.wait_for_url(re.compile(r"/run\?id=\d+$"))
+    run_id = int(page.url.rsplit("=", 1)[1])
+
+    def points() -> int:
+        return page.evaluate("() => window.__drivelab.charts.get('charts/SPS')?.chart.length ?? 0")
+
+    page.wait_for_function(
+        "() => window.__drivelab?.charts?.get('charts/SPS')?.chart.length >= 1",
+        timeout=WAIT_S * 1000,
+    )
+    first = points()
+    _wait(lambda: points() >= first + 2, "the curve to grow live")  # no reload in between
+    assert page.locator(".chart-card[data-metric='charts/episodic_return']").count() == 1
+    screenshot(page, "run")
+
+    page.click("#cancel-run")
+    job_id = api.get(f"/api/runs/{run_id}").json()["job_id"]
+    _wait(lambda: api.get(f"/api/jobs/{job_id}").json()["status"] == "cancelled", "the cancel")
+    page.wait_for_selector("#title .status-cancelled")
+    stopped = api.get(f"/api/runs/{run_id}").json()["last_step"]
+    time.sleep(1.5)
+    assert api.get(f"/api/runs/{run_id}").json()["last_step"] == stopped
+
+    page.goto("/overview")
+    row = page.locator(f"#runs tr[data-key='{run_id}']")
+    row.wait_for()
+    assert "tiny" in row.inner_text() and "cancelled" in row.inner_text()
+    screenshot(page, "overview")
+
+
+def test_pages_load_clean_with_data(
+    signed_in_page: Any, api: httpx.Client, live_server: LiveServer
+) -> None:
+    page = signed_in_page
+    run_id = api.get("/api/runs").json()["items"][0]["id"]
+    for path in [*PAGES, f"/run?id={run_id}", f"/compare?runs={run_id}"]:
+        page.goto(path)
+        page.wait_for_selector("body[data-ready]")
+        assert _leaks(page, live_server.token) == []

@@ -1,0 +1,294 @@
+// The chase-view renderer: the road, its markings, the barricades and one car, in three.js.
+//
+// Inputs are geometry and poses only (the drive page and the Turing-test clips use it the
+// same way, so a viewer never learns who drove):
+//   const view = createRoad3D(canvas, geometry, { camera: "chase" });
+//   view.setPose({ x, y, heading_rad, speed_kmh });
+//   view.setTimeline(samples);  view.showAt(t_s);
+//   view.render(); view.resize(); view.dispose();
+// `geometry` is the JSON of GET /api/tracks/{name}/geometry (metres, world x/y, heading
+// counter-clockwise from +x), or the same shape cut to a stretch (then the lines are open).
+// The world is z-up: the simulator's plane is z = 0.
+
+import * as THREE from "three";
+
+// The simulator's car (workers/sim/car.py) and barricade (workers/sim/layouts.py).
+const CAR_LENGTH_M = 4.5;
+const CAR_WIDTH_M = 1.8;
+const CAR_HEIGHT_M = 1.4;
+const BARRICADE_HEIGHT_M = 1.0;
+const EDGE_LINE_HALF_M = 0.1; // painted edge lines, 0.2 m wide
+const DIVIDER_HALF_M = 0.075;
+const DASH_M = 6.0; // the lane divider: 6 m painted, 6 m gap
+const GROUND_MARGIN_M = 400.0;
+// Chase camera: behind and above the car, looking at a point ahead of it.
+const CHASE_BACK_M = 11.0;
+const CHASE_UP_M = 4.2;
+const CHASE_AHEAD_M = 12.0;
+const TOP_UP_M = 70.0;
+
+const COLORS = {
+  sky: 0xbfd8ee,
+  ground: 0x6f8f5a,
+  road: 0x4a4d52,
+  line: 0xf2f2f2,
+  barricade: 0xd8452b,
+  car: 0x2a6fdb,
+  cabin: 0x1b2b44,
+};
+
+function isClosed(points, stepM) {
+  if (points.length < 3) return false;
+  const a = points[0];
+  const b = points[points.length - 1];
+  return Math.hypot(a[0] - b[0], a[1] - b[1]) < 2.5 * (stepM || 2.0);
+}
+
+// Unit normals (pointing left of the direction of travel) of a polyline.
+function normals(points, closed) {
+  const n = points.length;
+  const out = new Array(n);
+  for (let i = 0; i < n; i++) {
+    const prev = points[closed ? (i - 1 + n) % n : Math.max(i - 1, 0)];
+    const next = points[closed ? (i + 1) % n : Math.min(i + 1, n - 1)];
+    const dx = next[0] - prev[0];
+    const dy = next[1] - prev[1];
+    const len = Math.hypot(dx, dy) || 1;
+    out[i] = [-dy / len, dx / len];
+  }
+  return out;
+}
+
+// A flat band of half-width `half` along `points` at height z; `keep(i)` says whether the
+// segment from point i to i+1 is drawn (dashes).
+function ribbon(points, half, closed, z, keep = () => true) {
+  const nrm = normals(points, closed);
+  const n = points.length;
+  const segs = closed ? n : n - 1;
+  const pos = [];
+  const idx = [];
+  for (let i = 0; i < segs; i++) {
+    if (!keep(i)) continue;
+    const j = (i + 1) % n;
+    const base = pos.length / 3;
+    for (const k of [i, j]) {
+      const [x, y] = points[k];
+      const [nx, ny] = nrm[k];
+      pos.push(x + nx * half, y + ny * half, z, x - nx * half, y - ny * half, z);
+    }
+    idx.push(base, base + 1, base + 2, base + 1, base + 3, base + 2);
+  }
+  const g = new THREE.BufferGeometry();
+  g.setAttribute("position", new THREE.Float32BufferAttribute(pos, 3));
+  g.setIndex(idx);
+  g.computeVertexNormals();
+  return g;
+}
+
+// The road surface between the two edges, as one triangle strip.
+function roadSurface(left, right, closed, z) {
+  const n = Math.min(left.length, right.length);
+  const segs = closed ? n : n - 1;
+  const pos = [];
+  for (let i = 0; i < n; i++) pos.push(left[i][0], left[i][1], z, right[i][0], right[i][1], z);
+  const idx = [];
+  for (let i = 0; i < segs; i++) {
+    const a = 2 * i;
+    const b = 2 * ((i + 1) % n);
+    idx.push(a, a + 1, b, a + 1, b + 1, b);
+  }
+  const g = new THREE.BufferGeometry();
+  g.setAttribute("position", new THREE.Float32BufferAttribute(pos, 3));
+  g.setIndex(idx);
+  g.computeVertexNormals();
+  return g;
+}
+
+function barricade(polygon, material) {
+  const shape = new THREE.Shape(polygon.map(([x, y]) => new THREE.Vector2(x, y)));
+  const g = new THREE.ExtrudeGeometry(shape, { depth: BARRICADE_HEIGHT_M, bevelEnabled: false });
+  return new THREE.Mesh(g, material);
+}
+
+function makeCar() {
+  const car = new THREE.Group();
+  const body = new THREE.Mesh(
+    new THREE.BoxGeometry(CAR_LENGTH_M, CAR_WIDTH_M, CAR_HEIGHT_M * 0.55),
+    new THREE.MeshLambertMaterial({ color: COLORS.car }),
+  );
+  body.position.z = CAR_HEIGHT_M * 0.275 + 0.15;
+  const cabin = new THREE.Mesh(
+    new THREE.BoxGeometry(CAR_LENGTH_M * 0.5, CAR_WIDTH_M * 0.85, CAR_HEIGHT_M * 0.45),
+    new THREE.MeshLambertMaterial({ color: COLORS.cabin }),
+  );
+  cabin.position.set(-CAR_LENGTH_M * 0.08, 0, CAR_HEIGHT_M * 0.55 + 0.15 + CAR_HEIGHT_M * 0.2);
+  car.add(body, cabin);
+  return car;
+}
+
+function wrapAngle(a) {
+  return Math.atan2(Math.sin(a), Math.cos(a));
+}
+
+// The pose at time t of samples sorted by t (linear; heading the short way round).
+export function interpolatePose(samples, t) {
+  const n = samples.length;
+  if (n === 0) return null;
+  if (t <= samples[0].t) return { ...samples[0] };
+  if (t >= samples[n - 1].t) return { ...samples[n - 1] };
+  let lo = 0;
+  let hi = n - 1;
+  while (hi - lo > 1) {
+    const mid = (lo + hi) >> 1;
+    if (samples[mid].t <= t) lo = mid;
+    else hi = mid;
+  }
+  const a = samples[lo];
+  const b = samples[hi];
+  const u = b.t > a.t ? (t - a.t) / (b.t - a.t) : 0;
+  return {
+    t,
+    x: a.x + (b.x - a.x) * u,
+    y: a.y + (b.y - a.y) * u,
+    heading_rad: a.heading_rad + wrapAngle(b.heading_rad - a.heading_rad) * u,
+    speed_kmh: a.speed_kmh + (b.speed_kmh - a.speed_kmh) * u,
+  };
+}
+
+export function createRoad3D(canvas, geometry, options = {}) {
+  const cameraMode = options.camera || "chase";
+  const renderer = new THREE.WebGLRenderer({
+    canvas,
+    antialias: options.antialias ?? false,
+    preserveDrawingBuffer: options.preserveDrawingBuffer ?? false,
+  });
+  renderer.setPixelRatio(Math.min(window.devicePixelRatio || 1, options.maxPixelRatio ?? 2));
+
+  const scene = new THREE.Scene();
+  scene.background = new THREE.Color(COLORS.sky);
+  scene.fog = new THREE.Fog(COLORS.sky, 250, 900);
+  const camera = new THREE.PerspectiveCamera(62, 1, 0.3, 1500);
+  camera.up.set(0, 0, 1);
+  scene.add(new THREE.HemisphereLight(0xffffff, 0x556644, 2.2));
+  const sun = new THREE.DirectionalLight(0xffffff, 1.6);
+  sun.position.set(-300, -200, 500);
+  scene.add(sun);
+
+  const center = geometry.centerline;
+  const closed = isClosed(center, geometry.step_m);
+  let minX = Infinity;
+  let minY = Infinity;
+  let maxX = -Infinity;
+  let maxY = -Infinity;
+  for (const [x, y] of center) {
+    minX = Math.min(minX, x);
+    minY = Math.min(minY, y);
+    maxX = Math.max(maxX, x);
+    maxY = Math.max(maxY, y);
+  }
+  const ground = new THREE.Mesh(
+    new THREE.PlaneGeometry(maxX - minX + 2 * GROUND_MARGIN_M, maxY - minY + 2 * GROUND_MARGIN_M),
+    new THREE.MeshLambertMaterial({ color: COLORS.ground }),
+  );
+  ground.position.set((minX + maxX) / 2, (minY + maxY) / 2, -0.05);
+  scene.add(ground);
+
+  const roadMat = new THREE.MeshLambertMaterial({ color: COLORS.road, side: THREE.DoubleSide });
+  scene.add(new THREE.Mesh(roadSurface(geometry.left_edge, geometry.right_edge, closed, 0), roadMat));
+  const lineMat = new THREE.MeshBasicMaterial({ color: COLORS.line, side: THREE.DoubleSide });
+  // Edge lines sit just inside the edges; the normals point left of travel.
+  const inset = (pts, sign) => {
+    const nrm = normals(pts, closed);
+    return pts.map(([x, y], i) => [
+      x + sign * nrm[i][0] * EDGE_LINE_HALF_M * 1.5,
+      y + sign * nrm[i][1] * EDGE_LINE_HALF_M * 1.5,
+    ]);
+  };
+  scene.add(new THREE.Mesh(ribbon(inset(geometry.left_edge, -1), EDGE_LINE_HALF_M, closed, 0.02), lineMat));
+  scene.add(new THREE.Mesh(ribbon(inset(geometry.right_edge, 1), EDGE_LINE_HALF_M, closed, 0.02), lineMat));
+  const stepM = geometry.step_m || 2.0;
+  const dashSamples = Math.max(1, Math.round(DASH_M / stepM));
+  scene.add(
+    new THREE.Mesh(
+      ribbon(geometry.lane_divider || center, DIVIDER_HALF_M, closed, 0.02, (i) =>
+        Math.floor(i / dashSamples) % 2 === 0,
+      ),
+      lineMat,
+    ),
+  );
+  const barricadeMat = new THREE.MeshLambertMaterial({ color: COLORS.barricade });
+  for (const o of geometry.obstacles || []) scene.add(barricade(o.polygon, barricadeMat));
+
+  const car = makeCar();
+  scene.add(car);
+
+  let pose = {
+    x: center[0][0],
+    y: center[0][1],
+    heading_rad: (geometry.headings_rad || [0])[0],
+    speed_kmh: 0,
+  };
+  let timeline = [];
+
+  function placeCamera() {
+    const c = Math.cos(pose.heading_rad);
+    const s = Math.sin(pose.heading_rad);
+    if (cameraMode === "top") {
+      camera.position.set(pose.x - c * 20, pose.y - s * 20, TOP_UP_M);
+      camera.lookAt(pose.x + c * 10, pose.y + s * 10, 0);
+    } else {
+      camera.position.set(pose.x - c * CHASE_BACK_M, pose.y - s * CHASE_BACK_M, CHASE_UP_M);
+      camera.lookAt(pose.x + c * CHASE_AHEAD_M, pose.y + s * CHASE_AHEAD_M, 0.8);
+    }
+  }
+
+  const view = {
+    canvas,
+    setPose(p) {
+      pose = { ...pose, ...p };
+      car.position.set(pose.x, pose.y, 0);
+      car.rotation.set(0, 0, pose.heading_rad);
+      placeCamera();
+    },
+    setTimeline(samples) {
+      timeline = [...samples].sort((a, b) => a.t - b.t);
+      if (timeline.length) view.setPose(timeline[0]);
+    },
+    showAt(t) {
+      const p = interpolatePose(timeline, t);
+      if (p) view.setPose(p);
+      return p;
+    },
+    get pose() {
+      return { ...pose };
+    },
+    get duration_s() {
+      return timeline.length ? timeline[timeline.length - 1].t - timeline[0].t : 0;
+    },
+    render() {
+      renderer.render(scene, camera);
+    },
+    resize() {
+      const w = Math.max(1, canvas.clientWidth);
+      const h = Math.max(1, canvas.clientHeight);
+      // Software WebGL costs per pixel: a cap on the drawn pixels keeps the frame rate up,
+      // and the browser scales the picture to the canvas.
+      const ratio = Math.min(window.devicePixelRatio || 1, options.maxPixelRatio ?? 2);
+      const cap = options.maxPixels ? Math.sqrt(options.maxPixels / (w * h)) : Infinity;
+      renderer.setPixelRatio(Math.min(ratio, cap));
+      renderer.setSize(w, h, false);
+      camera.aspect = w / h;
+      camera.updateProjectionMatrix();
+    },
+    dispose() {
+      scene.traverse((obj) => {
+        if (obj.geometry) obj.geometry.dispose();
+        if (obj.material) obj.material.dispose();
+      });
+      renderer.dispose();
+    },
+  };
+  view.setPose(pose);
+  view.resize();
+  return view;
+}
