@@ -14,7 +14,7 @@ from fastapi import Depends, FastAPI
 from fastapi.middleware.cors import CORSMiddleware
 
 from backend import errors, openapi, static
-from backend.auth import load_or_create_token, require_admin
+from backend.auth import MIN_TOKEN_CHARS, load_or_create_token, require_admin
 from backend.response_cache import VersionedCache
 from backend.routes import dashboard, drives, events, experiments_runs, gp, health, jobs, tracks
 from backend.routes import drive as drive_routes
@@ -25,6 +25,7 @@ from backend.routes import vote as vote_routes
 from backend.settings import Settings
 from backend.static import WEB_DIR  # noqa: F401  (tests and tools find the pages here)
 from db import open_database, revisions
+from workers.errors import UserError
 
 API_PREFIX = "/api"
 
@@ -33,6 +34,10 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     settings = settings or Settings()
     db = open_database(settings.db_url, migrate=settings.migrate)
     if settings.admin_token is not None:
+        if len(settings.admin_token) < MIN_TOKEN_CHARS:
+            raise UserError(
+                f"DRIVELAB_ADMIN_TOKEN is too short; use at least {MIN_TOKEN_CHARS} characters"
+            )
         token, created = settings.admin_token, False
     else:
         token, created = load_or_create_token(db.data_dir)
@@ -75,8 +80,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.include_router(session_routes.router, prefix=API_PREFIX)  # sign-in: the token itself
     # The dashboard's polled reads first: routes are matched in order. Each module is
     # included straight into the app: through one shared protected router, FastAPI's path
-    # matching and dependency solving made an in-process call of /api/runs take 541 µs
-    # instead of 210 (a one-off profile).
+    # matching and dependency solving took over twice as long (README, "Service").
     for module in (experiments_runs, jobs, drives, gp, tracks, dashboard):
         app.include_router(
             module.router,

@@ -24,14 +24,9 @@ MIN_TOKEN_CHARS = 16
 
 
 def load_or_create_token(data_dir: Path) -> tuple[str, bool]:
-    """Returns (token, created). The file is readable by its owner only."""
-    env = os.environ.get("DRIVELAB_ADMIN_TOKEN")
-    if env:
-        if len(env) < MIN_TOKEN_CHARS:
-            raise ValueError(
-                f"DRIVELAB_ADMIN_TOKEN is too short; use at least {MIN_TOKEN_CHARS} characters"
-            )
-        return env, False
+    """Returns (token, created). The file is readable by its owner only.
+
+    (DRIVELAB_ADMIN_TOKEN, when set, is read by `Settings` and used instead.)"""
     path = data_dir / TOKEN_FILE
     if path.exists():
         token = path.read_text().strip()
@@ -143,4 +138,3 @@ def websocket_allowed(websocket: WebSocket) -> bool:
     return browser_session.lookup(websocket.app.state.db, session_id) is not None
 
 
-AdminDep = Depends(require_admin)

@@ -211,8 +211,8 @@ def _run_loop(coro: Any) -> Any:
 def _sse_delays(base: str, url: str, run_id: int, samples: int) -> list[float]:
     """Write a metric point as a worker does; time until the subscriber sees it."""
     import httpx
+    from httpx_sse import EventSource
 
-    from backend.sse_client import read_events
     from db import metrics, open_database
 
     db = open_database(url, migrate=False)
@@ -223,11 +223,11 @@ def _sse_delays(base: str, url: str, run_id: int, samples: int) -> list[float]:
     def listen() -> None:
         q = f"{base}/api/events?run_id={run_id}&topic=metrics&token={TOKEN}&duration_s=120"
         with httpx.stream("GET", q, timeout=30) as r:
-            for ev in read_events(r):
+            for ev in EventSource(r).iter_sse():
                 if ev.event == "hello":
                     ready.set()
                     continue
-                step = int(ev.data["step"])
+                step = int(ev.json()["step"])
                 if step in sent:
                     delays.append(time.perf_counter() - sent[step])
                 if len(delays) >= samples:

@@ -161,6 +161,11 @@ def install(app: FastAPI) -> None:
 
     @app.exception_handler(StarletteHTTPException)
     async def _http(_req: Request, exc: StarletteHTTPException) -> JSONResponse:
+        if exc.status_code == 400:
+            # FastAPI's "error parsing the body" (bytes that are not the declared type):
+            # bad input like any other, so the one status for it.
+            msg = exc.detail if isinstance(exc.detail, str) else "the body cannot be read"
+            return answer(422, [{"type": "body_invalid", "loc": ["body"], "msg": msg}])
         return answer(exc.status_code, _items(exc.status_code, exc.detail), exc.headers)
 
     @app.exception_handler(RequestValidationError)

@@ -6,9 +6,9 @@ unchanged, and answers `304 Not Modified` to a client that already holds it (ETa
 
 Metric points are append-only (a replayed step is ignored, never updated), so when a
 training adds an update the cached answer is extended, not rebuilt: the new points are read
-and appended to each series' encoded numbers, which costs about a millisecond where
-encoding 10 k points again costs 15-26 ms of the interpreter's time, time in which every
-other request waits (`python -m backend.bench`: metric_append_ms, metric_encode_ms).
+and appended to each series' encoded numbers, a small fraction of the interpreter's time
+that encoding 10 k points again takes, time in which every other request waits (`python -m
+backend.bench`: metric_append_ms, metric_encode_ms; figures in the README, "Service").
 
 The extension is taken only when it is provably complete: the revision counts every
 inserted, changed or deleted point of the run, so if it grew by exactly the number of new
@@ -63,7 +63,7 @@ def run_revision(db: Database, run_id: int) -> tuple[bool, int | None]:
     return (row is not None), (int(row[0]) if row is not None else None)
 
 
-INLINE_POINTS = 2000  # built on the event loop up to this many points (~3 ms)
+INLINE_POINTS = 2000  # built on the event loop up to this many points (a few ms)
 
 
 def _points_after(db: Database, key: Key) -> int:
@@ -71,7 +71,7 @@ def _points_after(db: Database, key: Key) -> int:
     if not db.has_lookup or key[2]:
         return INLINE_POINTS + 1  # not cheap to know: assume many
     row = db.lookup(
-        "SELECT count(*) FROM (SELECT 1 FROM metrics WHERE run_id = ? AND step > ? LIMIT ?)",
+        "SELECT count(*) FROM (SELECT 1 FROM metrics WHERE run_id = ? AND step > ? LIMIT ?) AS p",
         (key[0], key[1], INLINE_POINTS + 1),
     )
     return int(row[0]) if row else 0
@@ -223,7 +223,7 @@ async def read(
     async def make(old: Series | None) -> Series:
         # Appending a training update reads a few rows: on the loop, at once. In a thread it
         # would wait for the interpreter lock at each of its database calls while the loop
-        # serves the requests that wait for it (instrumented once: up to 15 ms instead of about 1).
+        # serves the requests that wait for it.
         if old is not None:
             extended = extend(db, key, old)
             if extended is not None:

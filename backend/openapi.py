@@ -27,7 +27,39 @@ def _error_response(code: int) -> dict[str, Any]:
     }
 
 
+def _names() -> dict[str, list[str]]:
+    from workers.sim import LAYOUTS, TRACKS
+
+    return {"track": sorted(TRACKS), "layout": sorted(LAYOUTS)}
+
+
+def _enum(spec: dict[str, Any], values: list[str]) -> None:
+    """A string field (or a nullable one) becomes a choice of `values`."""
+    for option in spec.get("anyOf", [spec]):
+        if option.get("type") == "string":
+            option["enum"] = values
+
+
+def _name_enums(schema: dict[str, Any]) -> None:
+    # Validated against the simulator's own lists (workers.jobs.params); named here so a
+    # client sees the choices. Read when the schema is first asked for, not at import.
+    names = _names()
+    for comp in schema.get("components", {}).get("schemas", {}).values():
+        for field, spec in comp.get("properties", {}).items():
+            if field in names:
+                _enum(spec, names[field])
+    for path, item in schema.get("paths", {}).items():
+        for method in _METHODS:
+            for param in (item.get(method) or {}).get("parameters", []):
+                field = param["name"]
+                if path.startswith("/api/tracks/{name}") and field == "name":
+                    field = "track"
+                if field in names and "schema" in param:
+                    _enum(param["schema"], names[field])
+
+
 def complete(schema: dict[str, Any]) -> dict[str, Any]:
+    _name_enums(schema)
     for item in schema.get("paths", {}).values():
         for method in _METHODS:
             op = item.get(method)

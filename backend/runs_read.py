@@ -72,14 +72,14 @@ def parse_config_filters(raw: list[str] | None) -> tuple[tuple[str, Any], ...]:
     return tuple(out)
 
 
-def _has_tag(dialect: str, tag: str) -> ColumnElement[bool]:
+def _has_tag(dialect: str, tag: str, n: int) -> ColumnElement[bool]:
     if dialect == "postgresql":
-        return text("CAST(runs.tags AS jsonb) @> CAST(:tag AS jsonb)").bindparams(
-            tag=json.dumps([tag])
+        return text(f"CAST(runs.tags AS jsonb) @> CAST(:t{n} AS jsonb)").bindparams(
+            **{f"t{n}": json.dumps([tag])}
         )
     return text(
-        "EXISTS (SELECT 1 FROM json_each(runs.tags) WHERE json_each.value = :tag)"
-    ).bindparams(tag=tag)
+        f"EXISTS (SELECT 1 FROM json_each(runs.tags) WHERE json_each.value = :t{n})"
+    ).bindparams(**{f"t{n}": tag})
 
 
 def _config_is(dialect: str, key: str, value: Any, n: int) -> ColumnElement[bool]:
@@ -88,7 +88,7 @@ def _config_is(dialect: str, key: str, value: Any, n: int) -> ColumnElement[bool
         expected = value if isinstance(value, str) else json.dumps(value)
         if isinstance(value, bool):
             expected = "true" if value else "false"
-        return text(f"(runs.config #>> :p{n}) = :v{n}").bindparams(
+        return text(f"(runs.config #>> CAST(:p{n} AS text[])) = :v{n}").bindparams(
             **{f"p{n}": path, f"v{n}": expected}
         )
     extracted = func.json_extract(Run.config, literal("$." + key))
@@ -124,7 +124,7 @@ def encode(session: Session, rq: RunQuery) -> bytes:
         cond.append(Run.archived_at.is_(None))
     elif rq.archived == "only":
         cond.append(Run.archived_at.is_not(None))
-    cond += [_has_tag(dialect, t) for t in rq.tags]
+    cond += [_has_tag(dialect, t, i) for i, t in enumerate(rq.tags)]
     cond += [_config_is(dialect, k, v, i) for i, (k, v) in enumerate(rq.config)]
     q = select(Run).where(and_(True, *cond))
     field = rq.sort.lstrip("-")

@@ -1,8 +1,6 @@
 """First start: on an empty database, queue the default synthetic expert, its GP fit, a
-short demo training and its evaluation, so that a new user sees a live experiment at once.
-
-On this 2-core machine the chain takes about 2 minutes with one worker: demos ~20 s,
-GP fit ~5 s, 60 k training steps ~1.5 min (live metrics all along), evaluation seconds.
+short demo training and its evaluation, so that a new user sees a live experiment at once
+(how long the chain takes: README, "Service").
 """
 
 from __future__ import annotations
@@ -29,13 +27,6 @@ class SeedPlan:
     total_steps: int = 60_000
     eval_rounds: int = 2
     num_envs: int = 4
-
-
-def is_empty(db: Database) -> bool:
-    with db.read() as s:
-        return not any(
-            s.scalar(select(func.count()).select_from(t)) for t in (Job, Drive, Experiment)
-        )
 
 
 def seed(db: Database, plan: SeedPlan | None = None) -> dict[str, int] | None:

@@ -3,7 +3,6 @@ process, in a thread (tests), or in several processes on one socket (`drivelab s
 
 from __future__ import annotations
 
-import dataclasses
 import gc
 import multiprocessing as mp
 import os
@@ -39,10 +38,9 @@ class Server(uvicorn.Server):
     async def startup(self, sockets: Any = None) -> None:
         await super().startup(sockets=sockets)
         # Everything loaded so far (the app, SQLAlchemy, pydantic, numpy) lives as long as
-        # the process. Left to the collector, each full collection walks all of it: 50-110
-        # ms pauses (measured once with gc.callbacks) that every request in flight waits
-        # out, the largest part of the p99 of `python -m backend.bench` then. Frozen, a
-        # collection sees only new objects.
+        # the process. Left to the collector, each full collection walks all of it: pauses
+        # that every request in flight waits out, the largest part of the benchmark's p99
+        # then (README, "Service"). Frozen, a collection sees only new objects.
         # Only when the server owns the process: a server in a thread (tests) would freeze
         # its host's objects, whose cycles would then never be collected.
         if threading.current_thread() is threading.main_thread():
@@ -139,7 +137,7 @@ class APIProcesses:
     def __init__(self, settings: Settings, host: str, port: int, n: int) -> None:
         if n < 1:
             raise ValueError("API processes must be 1 or more")
-        self.settings = dataclasses.replace(settings, migrate=False)
+        self.settings = settings.model_copy(update={"migrate": False})
         self.host, self.port, self.n = host, port, n
         self._ctx = mp.get_context("spawn")
         self._sock: socket.socket | None = None

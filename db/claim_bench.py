@@ -62,7 +62,7 @@ def run(url: str, workers: int = DEFAULT_WORKERS, jobs: int = DEFAULT_JOBS) -> d
             if s.scalar(select(func.count()).select_from(Job)):
                 raise SystemExit(f"the database at {url} already has jobs: give an empty one")
         with db.write() as s:
-            ids = [queue.enqueue(s, "noop", {}).id for _ in range(jobs)]
+            enqueued = [queue.enqueue(s, "noop", {}).id for _ in range(jobs)]
         ctx = multiprocessing.get_context("spawn")
         ready = ctx.Barrier(workers + 1)
         results = ctx.Queue()
@@ -77,8 +77,8 @@ def run(url: str, workers: int = DEFAULT_WORKERS, jobs: int = DEFAULT_JOBS) -> d
         per_worker: list[list[int]] = []
         errors: list[str] = []
         for _ in procs:
-            worker_id, ids, error = results.get(timeout=600)
-            per_worker.append(ids)
+            worker_id, got_ids, error = results.get(timeout=600)
+            per_worker.append(got_ids)
             if error:
                 errors.append(f"{worker_id}: {error}")
         wall_s = time.perf_counter() - t0
@@ -86,11 +86,12 @@ def run(url: str, workers: int = DEFAULT_WORKERS, jobs: int = DEFAULT_JOBS) -> d
             p.join(timeout=60)
         if errors:
             raise RuntimeError("workers failed: " + "; ".join(errors))
-        counts = collections.Counter(i for ids in per_worker for i in ids)
+        counts = collections.Counter(i for got in per_worker for i in got)
         with db.read() as s:
-            statuses = dict(
-                s.execute(select(Job.status, func.count()).group_by(Job.status)).tuples().all()
-            )
+            statuses = {
+                status: int(n)
+                for status, n in s.execute(select(Job.status, func.count()).group_by(Job.status))
+            }
             max_attempts = s.scalar(select(func.max(Job.attempts)))
         return {
             "store": db.engine.dialect.name,
@@ -98,9 +99,9 @@ def run(url: str, workers: int = DEFAULT_WORKERS, jobs: int = DEFAULT_JOBS) -> d
             "jobs": jobs,
             "wall_s": round(wall_s, 3),
             "claims_per_s": round(jobs / wall_s, 1),
-            "per_worker": [len(ids) for ids in per_worker],
+            "per_worker": [len(got) for got in per_worker],
             "exactly_once": (
-                sorted(counts) == sorted(ids)
+                sorted(counts) == sorted(enqueued)
                 and set(counts.values()) == {1}
                 and statuses == {"succeeded": jobs}
                 and max_attempts == 1

@@ -8,7 +8,6 @@ the database, so copying the data folder copies everything.
 from __future__ import annotations
 
 import contextlib
-import os
 import sqlite3
 import threading
 from collections.abc import Iterator
@@ -16,6 +15,7 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
+from pydantic_settings import BaseSettings, SettingsConfigDict
 from sqlalchemy import Engine, create_engine, event
 from sqlalchemy.engine import make_url
 from sqlalchemy.orm import Session, sessionmaker
@@ -23,12 +23,26 @@ from sqlalchemy.orm import Session, sessionmaker
 DEFAULT_HOME = Path("~/.drivelab")
 
 
+class StoreSettings(BaseSettings):
+    """Where the data lives, from the environment: `DRIVELAB_DB_URL`, `DRIVELAB_HOME`.
+
+    Read afresh at each call (tests and `drivelab` commands change the environment)."""
+
+    model_config = SettingsConfigDict(env_prefix="DRIVELAB_", extra="ignore")
+
+    db_url: str | None = None
+    home: Path = DEFAULT_HOME
+
+    @property
+    def home_dir(self) -> Path:
+        return self.home.expanduser()
+
+
 def default_url() -> str:
-    url = os.environ.get("DRIVELAB_DB_URL")
-    if url:
-        return url
-    home = Path(os.environ.get("DRIVELAB_HOME", str(DEFAULT_HOME))).expanduser()
-    return f"sqlite:///{home / 'drivelab.db'}"
+    store = StoreSettings()
+    if store.db_url:
+        return store.db_url
+    return f"sqlite:///{store.home_dir / 'drivelab.db'}"
 
 
 def data_dir(url: str) -> Path:
@@ -36,7 +50,7 @@ def data_dir(url: str) -> Path:
     parsed = make_url(url)
     if parsed.get_backend_name() == "sqlite" and parsed.database not in (None, "", ":memory:"):
         return Path(parsed.database).expanduser().resolve().parent
-    return Path(os.environ.get("DRIVELAB_HOME", str(DEFAULT_HOME))).expanduser()
+    return StoreSettings().home_dir
 
 
 def artifact_dir(url: str) -> Path:

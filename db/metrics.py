@@ -60,7 +60,13 @@ def record(
                 topic="metrics",
                 run_id=run_id,
                 job_id=job_id,
-                data={"run_id": run_id, "step": int(step), "values": values},
+                # JSON has no infinities (PostgreSQL's json type refuses them): null, as
+                # the API sends them.
+                data={
+                    "run_id": run_id,
+                    "step": int(step),
+                    "values": {k: v if math.isfinite(v) else None for k, v in values.items()},
+                },
             )
         )
     return n

@@ -1,9 +1,14 @@
 """The import contract of DESIGN.md: which folder may import what.
 
-Checked twice: statically (every import statement in the folder's files) and at run time
-(importing the folder's modules in a fresh interpreter does not load the forbidden ones).
-Benchmarks (`bench.py`) are entry points that wire stages together, as tests do, and are
-exempt from the static check.
+Checked twice: statically (every import statement in the folder's files, benchmarks
+included) and at run time (importing the folder's modules in a fresh interpreter does not
+load the forbidden ones).
+
+The layers, bottom up: sim (the env API) -> human, gp, rewards -> rl (knows the env API and
+the reward protocol only) -> pipeline (the glue between the stages) -> jobs (load, call the
+pipeline, store) -> runner (runs jobs) -> cli and backend (entry points). A benchmark is an
+entry point of its folder: `workers/rl/bench.py` imports the pipeline inside `main()`, which
+the run-time check shows loads nothing when the module is imported.
 """
 
 import ast
@@ -22,7 +27,17 @@ FORBIDDEN = {
     "workers/gp": {"torch", "sqlalchemy", "fastapi", "workers.sim", "workers.rl", "db",
                    "backend"},
     "workers/rewards": {"torch", "sqlalchemy", "fastapi", "db", "backend"},
-    "workers/rl": {"sqlalchemy", "fastapi", "db", "backend"},
+    "workers/rl": {"sqlalchemy", "fastapi", "db", "backend", "workers.gp", "workers.human",
+                   "workers.jobs", "workers.runner", "workers.cli"},
+    "workers/pipeline": {"sqlalchemy", "fastapi", "db", "backend", "workers.jobs",
+                         "workers.runner", "workers.cli"},
+    # HTTP-free parts of backend/ (e.g. backend.studies) are shared code, routes are not
+    "workers/jobs": {"fastapi", "backend.app", "backend.routes", "workers.runner", "workers.cli",
+                     "torch"},
+    "workers/runner": {"fastapi", "backend", "workers.cli", "workers.rl", "workers.pipeline",
+                       "torch"},
+    "workers/cli": {"workers.jobs.train", "workers.jobs.evaluate", "workers.rl.train",
+                    "workers.runner.execute", "sqlalchemy"},
     "db": {"torch", "fastapi", "workers.rl", "backend"},
     "backend": {"torch", "workers.rl"},
 }  # fmt: skip
@@ -45,7 +60,7 @@ def violates(name: str, banned: set[str]) -> bool:
 
 @pytest.mark.parametrize("folder", sorted(FORBIDDEN))
 def test_static_imports_follow_the_design(folder):
-    files = [f for f in sorted((ROOT / folder).rglob("*.py")) if f.name != "bench.py"]
+    files = sorted((ROOT / folder).rglob("*.py"))
     bad = [
         f"{f.relative_to(ROOT)} imports {name}"
         for f in files
@@ -62,7 +77,7 @@ def _modules(folder: str) -> list[str]:
         parts = list(rel.parts)
         if parts[-1] == "__init__":
             parts = parts[:-1]
-        if "migrations" in parts or parts[-1] in ("bench", "__main__"):
+        if "migrations" in parts or parts[-1] == "__main__":
             continue
         out.append(".".join(parts))
     return out
@@ -71,7 +86,12 @@ def _modules(folder: str) -> list[str]:
 @pytest.mark.parametrize(
     "folder, banned",
     [("workers/sim", ["torch", "sqlalchemy", "fastapi", "sklearn"]),
-     ("backend", ["torch"]), ("db", ["torch"])],
+     ("backend", ["torch"]), ("db", ["torch"]),
+     ("workers/rl", ["sqlalchemy", "fastapi", "workers.gp", "workers.human", "workers.pipeline",
+                     "workers.jobs", "workers.cli"]),
+     ("workers/jobs", ["torch", "workers.sim", "workers.rl.train", "workers.pipeline.training"]),
+     ("workers/runner", ["torch", "workers.rl", "workers.pipeline"]),
+     ("workers/cli", ["torch", "sqlalchemy", "workers.sim", "workers.rl.train"])],
 )  # fmt: skip
 def test_runtime_imports_do_not_load_forbidden_packages(folder, banned):
     mods = _modules(folder)

@@ -1,4 +1,4 @@
-"""Benchmark of the drive page on loopback: `drivelab bench drive` (`python -m backend.drive.bench`).
+"""Benchmark of the drive page on loopback: `drivelab bench drive` (or `python -m` this module).
 
 1. In headless Chromium (software WebGL), a person's session on the drive page: the time from
    a key press to the first rendered frame drawn from a state the server computed with the
@@ -97,6 +97,37 @@ class Service:
             self.proc.kill()
 
 
+# The floor of this browser on this machine: one spinning cube, same window, same WebGL.
+CUBE_PAGE = """<!doctype html><html><head><script type="importmap">
+{"imports": {"three": "/lib/three/build/three.module.js"}}</script></head>
+<body style="margin:0"><canvas id="c" style="width:100vw;height:100vh;display:block"></canvas>
+<script type="module">
+import * as THREE from "three";
+const c = document.getElementById("c");
+const r = new THREE.WebGLRenderer({ canvas: c });
+r.setSize(c.clientWidth, c.clientHeight, false);
+const s = new THREE.Scene();
+const cam = new THREE.PerspectiveCamera(60, c.clientWidth / c.clientHeight, 0.1, 100);
+cam.position.z = 3;
+const m = new THREE.Mesh(new THREE.BoxGeometry(1, 1, 1), new THREE.MeshNormalMaterial());
+s.add(m);
+let n = 0; const t0 = performance.now();
+function loop() { m.rotation.y += 0.02; r.render(s, cam); n++;
+  if (performance.now() - t0 < 4000) requestAnimationFrame(loop); else window.fps = n / 4; }
+requestAnimationFrame(loop);
+</script></body></html>"""
+
+
+def cube_fps(ctx: Any) -> float:
+    page = ctx.new_page()
+    page.goto("/api/health")  # the server's origin, so the page may load /lib/three
+    page.set_content(CUBE_PAGE)
+    page.wait_for_function("window.fps !== undefined", timeout=60_000)
+    fps = float(page.evaluate("window.fps"))
+    page.close()
+    return round(fps, 1)
+
+
 def browser_session(svc: Service, presses: int, width: int, height: int) -> dict[str, Any]:
     from playwright.sync_api import sync_playwright
 
@@ -115,12 +146,17 @@ def browser_session(svc: Service, presses: int, width: int, height: int) -> dict
         fps = []
         for k in range(presses):
             key = "ArrowLeft" if k % 2 == 0 else "ArrowRight"
+            # Each press and release is measured once its effect is drawn: wait for that.
             page.keyboard.down(key)
-            page.wait_for_timeout(250)
+            page.wait_for_timeout(150)
+            page.wait_for_function(f"window.driveStats.latencies_ms.length >= {2 * k + 1}")
             page.keyboard.up(key)
-            page.wait_for_timeout(450)
+            page.wait_for_function(f"window.driveStats.latencies_ms.length >= {2 * k + 2}")
+            page.wait_for_timeout(200)
             fps.append(page.evaluate("window.driveStats.fps"))
         stats = page.evaluate("window.driveStats")
+        page.close()
+        cube = cube_fps(ctx)
         b.close()
     lat = np.asarray(stats["latencies_ms"], dtype=float)
     return {
@@ -132,6 +168,7 @@ def browser_session(svc: Service, presses: int, width: int, height: int) -> dict
         "latency_ms_max": round(float(lat.max()), 1) if lat.size else None,
         "fps_median": float(np.median(fps)) if fps else None,
         "fps_min": float(min(fps)) if fps else None,
+        "reference_one_cube_fps": cube,
         "states": stats["states"],
     }
 

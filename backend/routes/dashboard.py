@@ -130,7 +130,8 @@ def run_summaries(
     session: SessionDep,
     ids: Annotated[str, Query(max_length=4000, description="comma-separated run ids")],
 ) -> list[RunSummary]:
-    """Per run: the newest value of the headline metrics and of its newest evaluation."""
+    """Per run: the newest value of the headline metrics, and the numbers of its newest
+    finished evaluation."""
     try:
         run_ids = sorted({int(i) for i in ids.split(",") if i.strip()})
     except ValueError:
@@ -151,7 +152,7 @@ def run_summaries(
                 newest[name] = {"step": row.step, "value": row.value}
         ev = session.scalars(
             select(Evaluation)
-            .where(Evaluation.run_id == run_id)
+            .where(Evaluation.run_id == run_id, Evaluation.status == "succeeded")
             .order_by(Evaluation.id.desc())
             .limit(1)
         ).first()

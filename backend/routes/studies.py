@@ -35,9 +35,7 @@ class StudyIn(BaseModel):
     human_drive_ids: list[Annotated[int, Field(ge=1)]] = Field(min_length=1, max_length=1000)
     evaluation_ids: list[Annotated[int, Field(ge=1)]] = Field(min_length=1, max_length=20)
     clip_length_s: float = Field(20.0, ge=5.0, le=60.0, description="seconds per clip")
-    n_clips: int = Field(
-        20, ge=2, le=400, description="clips (single mode) or pairs (pair mode)"
-    )
+    n_clips: int = Field(20, ge=2, le=400, description="clips (single mode) or pairs (pair mode)")
     stretches_m: list[Annotated[float, Field(ge=0)]] | None = Field(
         None,
         max_length=50,
@@ -185,9 +183,7 @@ def get_study(request: Request, session: SessionDep, study_id: StudyId) -> Study
     return _out(request, study, crud.counts(session, [study.id])[study.id])
 
 
-@router.post(
-    "/studies/{study_id}/{action}", response_model=StudyOut, responses=responses(404, 409)
-)
+@router.post("/studies/{study_id}/{action}", response_model=StudyOut, responses=responses(404, 409))
 def change_status(
     request: Request,
     session: TxDep,
@@ -196,6 +192,10 @@ def change_status(
 ) -> StudyOut:
     study = crud.change_status(session, crud.get_study(session, study_id), action)
     session.flush()
+    votes = getattr(request.app.state, "vote_store", None)
+    if votes is not None:
+        # This process's voting side at once; other processes within STUDY_TTL_S.
+        votes.forget(study.slug)
     return _out(request, study, crud.counts(session, [study.id])[study.id])
 
 

@@ -25,7 +25,7 @@ def get_track_info(name: str) -> TrackOut:
     from workers.sim import TRACKS, get_track
 
     if name not in TRACKS:
-        raise not_found("track", repr(name))
+        raise not_found("track", repr(name), ["path", "name"])
     return TrackOut(name=name, length_m=get_track(name).length_m)
 
 
@@ -38,7 +38,7 @@ def list_layouts() -> list[LayoutOut]:
 
 @lru_cache(maxsize=32)
 def _geometry_json(name: str, layout: str, layout_seed: int | None) -> bytes:
-    # Half a second to build, the same every time: tracks and layouts are data.
+    # Slow to build (the whole track sampled), the same every time: tracks and layouts are data.
     from workers.sim.export import geometry_dict
 
     return json.dumps(geometry_dict(name, layout, layout_seed), separators=(",", ":")).encode()
@@ -57,7 +57,7 @@ def geometry(
     from workers.sim import LAYOUTS, TRACKS
 
     if name not in TRACKS:
-        raise not_found("track", repr(name))
+        raise not_found("track", repr(name), ["path", "name"])
     if layout not in LAYOUTS:
         raise field_error(
             ["query", "layout"], f"unknown layout; choose one of {', '.join(LAYOUTS)}", layout

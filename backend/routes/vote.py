@@ -16,14 +16,12 @@ from typing import Annotated, Any
 from fastapi import APIRouter, Path, Request
 from fastapi.responses import Response
 from pydantic import BaseModel, ConfigDict, Field
-from sqlalchemy.orm import Session
 
 from backend import errors
 from backend.exceptions import DomainError, Invalid
 from backend.static import WEB_DIR
-from backend.studies import crud
 from backend.studies.limits import VoteLimits
-from db.studies import Study, StudyVoter
+from backend.studies.voting import StudyRow, VoteStore
 
 router = APIRouter(include_in_schema=False)
 
@@ -91,8 +89,11 @@ def _address(request: Request) -> str:
     return request.client.host if request.client else "unknown"
 
 
-def _voter(request: Request, session: Session, study: Study) -> StudyVoter | None:
-    return crud.voter_of(session, study, request.cookies.get(VOTER_COOKIE))
+def store(request: Request) -> VoteStore:
+    state = request.app.state
+    if getattr(state, "vote_store", None) is None:
+        state.vote_store = VoteStore(state.db)
+    return state.vote_store
 
 
 class NoVoter(DomainError):
@@ -103,9 +104,8 @@ class NoVoter(DomainError):
         super().__init__("start the study first: this browser is not a voter of it", [])
 
 
-def _info(session: Session, study: Study, voter: StudyVoter | None) -> dict[str, Any]:
-    done, total = crud.progress(session, study, voter)
-    humans = study.config.get("human_truths") or []
+def _info(votes: VoteStore, study: StudyRow, voter_id: int | None) -> dict[str, Any]:
+    done, total = votes.progress(study, voter_id)
     return {
         "mode": study.mode,
         "status": study.status,
@@ -114,8 +114,8 @@ def _info(session: Session, study: Study, voter: StudyVoter | None) -> dict[str,
         "clip_length_s": study.clip_length_s,
         "show_labels": study.show_labels,
         # Said once for the whole study, never per clip: the "person" drives are a model.
-        "synthetic_humans": "synthetic" in humans,
-        "started": voter is not None,
+        "synthetic_humans": "synthetic" in study.human_truths,
+        "started": voter_id is not None,
         "done": done,
         "total": total,
     }
@@ -125,41 +125,37 @@ def _info(session: Session, study: Study, voter: StudyVoter | None) -> dict[str,
 def vote_page(slug: Slug) -> Response:
     """The page is the same file for every study; it reads its study from the path."""
     body = (WEB_DIR / "vote.html").read_bytes()
-    return Response(body, media_type="text/html", headers={**JSON_HEADERS})
+    return Response(body, media_type="text/html", headers=JSON_HEADERS)
 
 
 @router.get("/vote/{slug}/api/study")
 def study_info(request: Request, slug: Slug) -> Response:
-    with request.app.state.db.read() as session:
-        try:
-            study = crud.study_by_slug(session, slug)
-        except DomainError as exc:
-            return _error(exc)
-        return _json(_info(session, study, _voter(request, session, study)))
+    votes = store(request)
+    try:
+        study = votes.study(slug)
+        return _json(_info(votes, study, votes.voter(study, request.cookies.get(VOTER_COOKIE))))
+    except DomainError as exc:
+        return _error(exc)
 
 
 @router.post("/vote/{slug}/api/start")
 def start(request: Request, slug: Slug, body: StartIn) -> Response:
     """Make this browser a voter of the study (once): sets the voter cookie."""
-    db = request.app.state.db
-    with db.read() as session:
-        try:
-            study = crud.study_by_slug(session, slug)
-        except DomainError as exc:
-            return _error(exc)
-        voter = _voter(request, session, study)
-        if voter is not None:
-            return _json(_info(session, study, voter))
-    if study.consent and not body.consent:
-        return _error(Invalid("agree to the consent text to take part", ["body", "consent"]))
+    votes = store(request)
+    try:
+        study = votes.study(slug)
+        voter_id = votes.voter(study, request.cookies.get(VOTER_COOKIE))
+        if voter_id is not None:
+            return _json(_info(votes, study, voter_id))
+        if study.consent and not body.consent:
+            raise Invalid("agree to the consent text to take part", ["body", "consent"])
+    except DomainError as exc:
+        return _error(exc)
     ok, retry = limits(request).voters_per_address.allow(f"{study.id}:{_address(request)}")
     if not ok:
         return _too_many(retry)
-    with db.write() as session:
-        study = crud.get_study(session, study.id)
-        voter, token = crud.new_voter(session, study, _address(request))
-        info = _info(session, study, voter)
-    response = _json(info)
+    voter_id, token = votes.new_voter(study, _address(request))
+    response = _json(_info(votes, study, voter_id))
     response.set_cookie(
         VOTER_COOKIE,
         token,
@@ -175,27 +171,26 @@ def start(request: Request, slug: Slug, body: StartIn) -> Response:
 @router.get("/vote/{slug}/api/next")
 def next_item(request: Request, slug: Slug) -> Response:
     """The voter's next item in their own random order: its id and its clips' ids."""
-    with request.app.state.db.read() as session:
-        try:
-            study = crud.study_by_slug(session, slug)
-        except DomainError as exc:
-            return _error(exc)
-        voter = _voter(request, session, study)
-        if voter is None:
-            return _error(NoVoter())
-        answer = crud.next_item(session, study, voter)
-        answer["status"] = study.status
-        return _json(answer)
+    votes = store(request)
+    try:
+        study = votes.study(slug)
+        voter_id = votes.voter(study, request.cookies.get(VOTER_COOKIE))
+        if voter_id is None:
+            raise NoVoter()
+        answer = votes.next_item(study, voter_id)
+    except DomainError as exc:
+        return _error(exc)
+    answer["status"] = study.status
+    return _json(answer)
 
 
 @router.get("/vote/{slug}/api/clips/{clip}")
 def clip(request: Request, slug: Slug, clip: PublicId) -> Response:
-    with request.app.state.db.read() as session:
-        try:
-            study = crud.study_by_slug(session, slug)
-            payload, etag = crud.clip_payload(session, study, clip)
-        except DomainError as exc:
-            return _error(exc)
+    votes = store(request)
+    try:
+        payload, etag = votes.clip(votes.study(slug), clip)
+    except DomainError as exc:
+        return _error(exc)
     tag = f'"{etag}"'
     headers = {**CLIP_HEADERS, "ETag": tag}
     if request.headers.get("if-none-match") == tag:
@@ -209,30 +204,19 @@ def vote(request: Request, slug: Slug, body: VoteIn) -> Response:
 
     The answer comes after the commit: an acknowledged vote is in the database.
     """
-    db = request.app.state.db
-    started = time.monotonic()
-    with db.read() as session:
-        try:
-            study = crud.study_by_slug(session, slug)
-        except DomainError as exc:
-            return _error(exc)
-        voter = _voter(request, session, study)
-        if voter is None:
-            return _error(NoVoter())
+    votes = store(request)
+    now = time.monotonic()
+    try:
+        study = votes.study(slug)
+        voter_id = votes.voter(study, request.cookies.get(VOTER_COOKIE))
+        if voter_id is None:
+            raise NoVoter()
         lim = limits(request)
-        ok, retry = lim.votes_per_voter.allow(f"v{voter.id}", started)
+        ok, retry = lim.votes_per_voter.allow(f"v{voter_id}", now)
         if ok:
-            ok, retry = lim.votes_per_address.allow(f"{study.id}:{_address(request)}", started)
+            ok, retry = lim.votes_per_address.allow(f"{study.id}:{_address(request)}", now)
         if not ok:
             return _too_many(retry)
-        try:
-            item, row = crud.prepare_vote(
-                session, study, voter, body.item, body.answer, body.response_s
-            )
-        except DomainError as exc:
-            return _error(exc)
-    # The write transaction holds the lock for one insert only.
-    with db.write() as session:
-        stored = crud.insert_vote(session, row)
-    with db.read() as session:
-        return _json(crud.vote_answer(session, study, voter, item, stored))
+        return _json(votes.vote(study, voter_id, body.item, body.answer, body.response_s))
+    except DomainError as exc:
+        return _error(exc)

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import base64
 import functools
-import hashlib
 import json
 import math
 import random
@@ -182,7 +181,8 @@ def _obstacle_stations(place: Place) -> list[float]:
     from workers.sim.layouts import get_layout
 
     return sorted(
-        float(o.station_m) for o in get_layout(place.layout, place.track, place.layout_seed).obstacles
+        float(o.station_m)
+        for o in get_layout(place.layout, place.track, place.layout_seed).obstacles
     )
 
 
@@ -191,10 +191,14 @@ def _has_barricade(obstacles: list[float], start_m: float, length_m: float) -> b
 
 
 def _first_barricade(obstacles: list[float], start_m: float, length_m: float) -> float:
-    return min((o - start_m) % length_m for o in obstacles if (o - start_m) % length_m <= STRETCH_LENGTH_M)
+    return min(
+        (o - start_m) % length_m for o in obstacles if (o - start_m) % length_m <= STRETCH_LENGTH_M
+    )
 
 
-def auto_stretches(obstacles: list[float], track_length_m: float, clip_length_s: float) -> list[float]:
+def auto_stretches(
+    obstacles: list[float], track_length_m: float, clip_length_s: float
+) -> list[float]:
     """Starts LEAD_IN_M before barricades, not overlapping, clear of the start line."""
     reach = clip_length_s * GEOMETRY_SPEED_MS
     out: list[float] = []
@@ -251,8 +255,8 @@ def cut_geometry(geometry: dict[str, Any], start_m: float, ahead_m: float) -> di
     """The geometry's lines from GEOMETRY_BEHIND_M before start_m to ahead_m after it (open)."""
     step = float(geometry["step_m"])
     n = len(geometry["centerline"])
-    i0 = int(math.floor((start_m - GEOMETRY_BEHIND_M) / step))
-    m = int(math.ceil((GEOMETRY_BEHIND_M + ahead_m) / step)) + 1
+    i0 = math.floor((start_m - GEOMETRY_BEHIND_M) / step)
+    m = math.ceil((GEOMETRY_BEHIND_M + ahead_m) / step) + 1
     idx = [(i0 + j) % n for j in range(min(m, n))]
     lo, hi = start_m - GEOMETRY_BEHIND_M, start_m + ahead_m
     length = float(geometry["length_m"])
@@ -397,7 +401,8 @@ def build_clips(session: Session, study: Study) -> dict[str, Any]:
             drive_id=c.source.drive_id,
             stretch=c.stretch,
             payload=body,
-            etag=hashlib.sha256(body).hexdigest()[:32],
+            # Random, not a hash of the bytes: the same drive in another study gets another.
+            etag=secrets.token_hex(16),
         )
         session.add(c.row)
     session.flush()
@@ -438,9 +443,13 @@ def build_clips(session: Session, study: Study) -> dict[str, Any]:
     rng.shuffle(items)
     session.add_all(items)
     notes = []
-    dropped = [k for k in human_pool if not any(s[1] == k for s in slots)]
-    if dropped:
-        notes.append(f"stretches {dropped} had no drive pair that passes the barricade")
+    lacking = [
+        k
+        for k in human_pool
+        if not human_pool[k] or not any(agent_pool[(a, k)] for a in plan.agents)
+    ]
+    if lacking:
+        notes.append(f"stretches {lacking} had no drive pair that passes the barricade")
     if len(slots) < slots_wanted:
         notes.append(f"only {len(slots) * per_slot} of {study.n_clips} clips: not enough drives")
     study.build_status = "ready"

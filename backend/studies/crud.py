@@ -1,14 +1,10 @@
-"""Studies, voters and votes without HTTP: the admin and the voting routes both call this.
-
-The voter side reads only public ids; the truth of a clip never leaves this module on that
-side except as the optional label after a vote (a study setting).
-"""
+"""Studies and their results without HTTP (the admin side); the voter's hot path, with the
+same rules in a few plain SQL statements, is `backend/studies/voting.py`."""
 
 from __future__ import annotations
 
 import csv
 import hashlib
-import hmac
 import io
 import secrets
 from collections import defaultdict
@@ -17,13 +13,12 @@ from datetime import datetime
 from typing import Any
 
 from sqlalchemy import func, select
-from sqlalchemy.dialects import postgresql, sqlite
 from sqlalchemy.orm import Session
 
-from backend.exceptions import Conflict, Invalid, NotFound
+from backend.exceptions import Conflict, NotFound
 from backend.studies import stats
 from db.models import utcnow
-from db.studies import Study, StudyClip, StudyItem, StudyVote, StudyVoter
+from db.studies import Study, StudyItem, StudyVote, StudyVoter
 
 # Allowed status changes: (from, action) -> to.
 TRANSITIONS = {
@@ -213,10 +208,9 @@ CURVE_POINTS = 200
 def _curve(correct: list[bool]) -> dict[str, list[float | int]]:
     """Accuracy and its Wilson interval after each vote, at most CURVE_POINTS of them."""
     n = len(correct)
-    idx = sorted({round(i * (n - 1) / (CURVE_POINTS - 1)) for i in range(CURVE_POINTS)}) if n else []
+    marks = {round(i * (n - 1) / (CURVE_POINTS - 1)) for i in range(CURVE_POINTS)} if n else set()
     out: dict[str, list[float | int]] = {"n": [], "accuracy": [], "ci_low": [], "ci_high": []}
     running = 0
-    marks = set(idx)
     for i, ok in enumerate(correct):
         running += ok
         if i in marks:
@@ -276,167 +270,6 @@ def votes_csv(session: Session, study: Study) -> str:
 
 def token_hash(token: str) -> str:
     return hashlib.sha256(token.encode()).hexdigest()
-
-
-def address_hash(study: Study, address: str) -> str:
-    return hmac.new(study.secret.encode(), address.encode(), hashlib.sha256).hexdigest()
-
-
-def study_by_slug(session: Session, slug: str) -> Study:
-    study = session.scalar(select(Study).where(Study.slug == slug)) if len(slug) <= 32 else None
-    if study is None or study.status == "draft":
-        raise NotFound("study", repr(slug), ["path", "study"])
-    return study
-
-
-def new_voter(session: Session, study: Study, address: str) -> tuple[StudyVoter, str]:
-    token = secrets.token_urlsafe(24)
-    voter = StudyVoter(
-        study_id=study.id,
-        token_hash=token_hash(token),
-        label=secrets.token_hex(6),
-        address_hash=address_hash(study, address),
-    )
-    session.add(voter)
-    session.flush()
-    return voter, token
-
-
-def voter_of(session: Session, study: Study, token: str | None) -> StudyVoter | None:
-    if not token or len(token) > 64:
-        return None
-    voter = session.scalar(select(StudyVoter).where(StudyVoter.token_hash == token_hash(token)))
-    if voter is None or voter.study_id != study.id:
-        return None
-    return voter
-
-
-def voter_order(study: Study, voter: StudyVoter, item_ids: list[int]) -> list[int]:
-    """The voter's own random order: keyed by the study secret, stable across reloads."""
-    key = study.secret.encode()
-
-    def rank(item_id: int) -> bytes:
-        return hmac.new(key, f"{voter.id}:{item_id}".encode(), hashlib.sha256).digest()
-
-    return sorted(item_ids, key=rank)
-
-
-def next_item(session: Session, study: Study, voter: StudyVoter) -> dict[str, Any]:
-    items = session.execute(
-        select(StudyItem.id, StudyItem.public_id, StudyItem.clip_a_id, StudyItem.clip_b_id).where(
-            StudyItem.study_id == study.id
-        )
-    ).all()
-    done = set(session.scalars(select(StudyVote.item_id).where(StudyVote.voter_id == voter.id)))
-    by_id = {r.id: r for r in items}
-    remaining = [i for i in voter_order(study, voter, list(by_id)) if i not in done]
-    answer: dict[str, Any] = {"done": len(done), "total": len(items), "item": None, "clips": []}
-    if remaining:
-        r = by_id[remaining[0]]
-        clip_ids = [r.clip_a_id] + ([r.clip_b_id] if r.clip_b_id is not None else [])
-        pub = dict(
-            session.execute(
-                select(StudyClip.id, StudyClip.public_id).where(StudyClip.id.in_(clip_ids))
-            ).all()
-        )
-        answer["item"] = r.public_id
-        answer["clips"] = [pub[c] for c in clip_ids]
-    return answer
-
-
-def clip_payload(session: Session, study: Study, clip_public_id: str) -> tuple[bytes, str]:
-    row = session.execute(
-        select(StudyClip.payload, StudyClip.etag).where(
-            StudyClip.public_id == clip_public_id, StudyClip.study_id == study.id
-        )
-    ).first()
-    if row is None:
-        raise NotFound("clip", repr(clip_public_id), ["path", "clip"])
-    return bytes(row.payload), row.etag
-
-
-def insert_vote(session: Session, values: dict[str, Any]) -> bool:
-    """Insert a vote; a second one of the same voter and item does nothing. True if new."""
-    dialect = session.get_bind().dialect.name
-    insert = postgresql.insert if dialect == "postgresql" else sqlite.insert
-    stmt = insert(StudyVote).values(**values).on_conflict_do_nothing().returning(StudyVote.id)
-    # RETURNING, not rowcount: psycopg reports -1 for some statements.
-    return session.execute(stmt).first() is not None
-
-
-def prepare_vote(
-    session: Session,
-    study: Study,
-    voter: StudyVoter,
-    item_public_id: str,
-    answer: str,
-    response_s: float | None,
-) -> tuple[StudyItem, dict[str, Any]]:
-    """Check a vote (read only) and return its item and the row to insert."""
-    if study.status != "open":
-        raise Conflict(f"this study is {study.status}; votes are not taken now", [])
-    item = session.scalar(
-        select(StudyItem).where(
-            StudyItem.public_id == item_public_id, StudyItem.study_id == study.id
-        )
-    )
-    if item is None:
-        raise NotFound("clip", repr(item_public_id), ["body", "item"])
-    allowed = SINGLE_ANSWERS if study.mode == "single" else PAIR_ANSWERS
-    if answer not in allowed:
-        raise Invalid(f"answer must be one of {', '.join(allowed)}", ["body", "answer"], answer)
-    if study.mode == "single":
-        correct = (answer == "person") == (item.truth in HUMAN_TRUTHS)
-    else:
-        correct = answer == item.human_side
-    return item, {
-        "study_id": study.id,
-        "item_id": item.id,
-        "voter_id": voter.id,
-        "answer": answer,
-        "correct": correct,
-        "response_s": response_s,
-        "created_at": utcnow(),
-    }
-
-
-def vote_answer(
-    session: Session, study: Study, voter: StudyVoter, item: StudyItem, stored: bool
-) -> dict[str, Any]:
-    out: dict[str, Any] = {"item": item.public_id, "stored": stored}
-    if study.show_labels:
-        # The vote that counts is the first one, never a later repeat.
-        first = session.scalar(
-            select(StudyVote.answer).where(
-                StudyVote.voter_id == voter.id, StudyVote.item_id == item.id
-            )
-        )
-        if study.mode == "single":
-            out["truth"] = "person" if item.truth in HUMAN_TRUTHS else "computer"
-            out["synthetic"] = item.truth == "synthetic"
-        else:
-            out["truth"] = item.human_side
-        out["your_answer"] = first
-    out["done"], out["total"] = progress(session, study, voter)
-    return out
-
-
-def progress(session: Session, study: Study, voter: StudyVoter | None) -> tuple[int, int]:
-    total = (
-        session.scalar(
-            select(func.count()).select_from(StudyItem).where(StudyItem.study_id == study.id)
-        )
-        or 0
-    )
-    done = 0
-    if voter is not None:
-        done = (
-            session.scalar(
-                select(func.count()).select_from(StudyVote).where(StudyVote.voter_id == voter.id)
-            )
-            or 0
-        )
-    return int(done), int(total)
 
 
 def iso(dt: datetime | None) -> str | None:

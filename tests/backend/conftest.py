@@ -9,9 +9,9 @@ from backend.app import create_app
 from backend.settings import Settings
 from tests.db import fixtures
 
-# Shared fixtures of the service tests.
+# Shared fixtures of the service tests; the API tests run on SQLite and on PostgreSQL.
 db = fixtures.db
-db_url = fixtures.db_url
+db_url = fixtures.any_db_url
 
 TOKEN = "test-token-0123456789abcdef"
 

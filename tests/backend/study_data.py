@@ -65,7 +65,9 @@ def make_sources(
     with db.write() as s:
         human_ids = [
             save_drive(
-                s, kinematic_drive(f"synth-{i}", "synthetic", i + 1, 70.0, 8.0, seconds), length_m=length
+                s,
+                kinematic_drive(f"synth-{i}", "synthetic", i + 1, 70.0, 8.0, seconds),
+                length_m=length,
             ).id
             for i in range(humans)
         ]

@@ -143,3 +143,43 @@ def test_scene_selection_is_an_event(client, db) -> None:
     assert missing.status_code == 404 and missing.json()["detail"][0]["loc"] == ["body", "id"]
     bad = client.post("/api/scene/selection", json={"kind": "car", "id": 1})
     assert bad.status_code == 422
+
+
+def test_gp_fit_on_person_drives_only(tmp_path, monkeypatch) -> None:
+    """`people_only`: the steadiest person of the place becomes its expert and is fitted.
+
+    On SQLite only: the job's SQL is the store's, which the tests above run on both stores."""
+    import threading
+
+    from db import open_database
+    from tests.db.fixtures import _sqlite_url
+
+    db = open_database(_sqlite_url(tmp_path, monkeypatch))
+
+    from sqlalchemy import select
+
+    from backend.crud import create_job
+    from backend.drive.store import store_round
+    from db.models import Driver, GPFit, Job
+    from workers.runner.local import WorkerSettings, worker_loop
+
+    for name, wobble in (("Steady", 0.03), ("Wobbly", 0.25)):
+        s = DriveSession(name, SessionPlan("gen314", "none", None, 0, 2, 60.0), "k" * 8)
+        for _ in range(2):
+            s.start_round()
+            k = 0
+            while (end := s.step(wobble * np.sin(k / 3.0), 0.2)) is None:
+                k += 1
+            store_round(db, end.drive)
+    with db.write() as s:
+        create_job(s, "gp-fit", {"track": "gen314", "layout": "none", "people_only": True})
+    fast = WorkerSettings(exit_when_idle=True, poll_s=0.05, tick_s=0.05, heartbeat_s=0.3)
+    worker_loop(db, "t", threading.Event(), fast)
+    with db.read() as s:
+        job = s.scalar(select(Job))
+        assert job.status == "succeeded", job.error
+        fit = s.scalar(select(GPFit))
+        assert fit.source == "person" and len(fit.drive_ids) == 2
+        steady = s.scalar(select(Driver).where(Driver.name == "Steady"))
+        assert fit.driver_id == steady.id and steady.expert
+    db.dispose()

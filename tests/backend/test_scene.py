@@ -13,6 +13,7 @@ from backend.scene import content, loader
 from backend.scene.server import SceneServer
 from db.models import Drive, Evaluation, Event
 from db.store import save_drive
+from tests.db import fixtures
 from tests.db.fixtures import make_run
 from workers.sim import get_track
 from workers.sim.car import CAR_LENGTH_M, CAR_WIDTH_M
@@ -24,6 +25,10 @@ def _drive(steer: float = 0.0, source_driver: str = "Pat") -> object:
     while (end := s.step(steer, 0.4)) is None:
         pass
     return end.drive
+
+
+# The scene reads through the store's plain queries, run on both stores elsewhere: SQLite here.
+db_url = fixtures.db_url
 
 
 @pytest.fixture

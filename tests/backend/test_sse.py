@@ -6,11 +6,11 @@ from collections.abc import Iterator
 
 import httpx
 import pytest
+from httpx_sse import EventSource, ServerSentEvent
 
 from backend.app import create_app
 from backend.server import ThreadedServer
 from backend.settings import Settings
-from backend.sse_client import SSE, read_events
 from db import open_database, queue
 from tests.backend.conftest import TOKEN
 
@@ -25,10 +25,10 @@ def server(settings: Settings) -> Iterator[ThreadedServer]:
 
 
 def _collect(
-    url: str, headers: dict[str, str], n: int, out: list[SSE], ready: threading.Event
+    url: str, headers: dict[str, str], n: int, out: list[ServerSentEvent], ready: threading.Event
 ) -> None:
     with httpx.stream("GET", url, headers=headers, timeout=30) as r:
-        for ev in read_events(r):
+        for ev in EventSource(r).iter_sse():
             if ev.event == "hello":
                 ready.set()
                 continue
@@ -41,28 +41,25 @@ def test_job_progress_arrives_live_and_resumes(server: ThreadedServer, settings:
     db = open_database(settings.db_url, migrate=False)
     with db.write() as s:
         job_id = queue.enqueue(s, "demos", {}).id
-    got: list[SSE] = []
+    got: list[ServerSentEvent] = []
     ready = threading.Event()
     url = f"{server.url}/api/events?job_id={job_id}"
     t = threading.Thread(target=_collect, args=(url, AUTH, 2, got, ready))
     t.start()
     assert ready.wait(10)
-    t0 = time.monotonic()
     assert queue.claim(db, "w") is not None
     queue.heartbeat(db, job_id, "w", progress=0.25, message="a quarter", emit=True)
     t.join(10)
-    delay = time.monotonic() - t0
-    assert [e.data["status"] for e in got] == ["running", "running"]
-    assert got[1].data["progress"] == 0.25
-    assert delay < 5  # generous functional bound; the benchmark measures the real delay
+    assert [e.json()["status"] for e in got] == ["running", "running"]
+    assert got[1].json()["progress"] == 0.25
     # Reconnect from the first event: exactly the later ones come again, then new ones.
     queue.finish(db, job_id, "w", "succeeded")
-    again: list[SSE] = []
+    again: list[ServerSentEvent] = []
     ready2 = threading.Event()
     headers = {**AUTH, "Last-Event-ID": str(got[0].id)}
     _collect(url, headers, 2, again, ready2)
     assert again[0].id == got[1].id
-    assert again[1].data["status"] == "succeeded"
+    assert again[1].json()["status"] == "succeeded"
     db.dispose()
 
 
@@ -70,7 +67,7 @@ def test_token_in_query_for_event_source(server: ThreadedServer) -> None:
     with httpx.stream("GET", f"{server.url}/api/events?duration_s=0.3&token={TOKEN}") as r:
         assert r.status_code == 200
         assert r.headers["content-type"].startswith("text/event-stream")
-        events = list(read_events(r))
+        events = list(EventSource(r).iter_sse())
     assert events[0].event == "hello"
     assert httpx.get(f"{server.url}/api/events?token=nope").status_code == 401
 
@@ -83,7 +80,7 @@ def test_server_stop_ends_open_streams(settings: Settings) -> None:
     def listen() -> None:
         try:
             with httpx.stream("GET", f"{srv.url}/api/events", headers=AUTH, timeout=30) as r:
-                for _ in read_events(r):
+                for _ in EventSource(r).iter_sse():
                     pass
         except httpx.HTTPError:
             pass

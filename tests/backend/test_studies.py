@@ -144,14 +144,21 @@ def test_status_flow_results_and_csv(served) -> None:
     assert res["paper_accuracy"] == 0.40 and len(res["by_clip"]) == 4
     assert sum(a["n"] for a in res["by_agent"]) == 4
     assert sum(s["n"] for s in res["by_stretch"]) == 4
-    rows = list(csv.DictReader(io.StringIO(c.get(f"/api/studies/{sid}/votes.csv", headers=AUTH).text)))
+    rows = list(
+        csv.DictReader(io.StringIO(c.get(f"/api/studies/{sid}/votes.csv", headers=AUTH).text))
+    )
     assert len(rows) == 4
     assert {"voter", "clip", "truth", "answer", "time"} <= set(rows[0])
     assert {r["truth"] for r in rows} == {"synthetic", "agent"}
     assert {r["clip"] for r in rows} == {x["clip"] for x in res["by_clip"]}
     assert c.post(f"/api/studies/{sid}/pause", headers=AUTH).json()["status"] == "paused"
     nxt_item = res["by_clip"][0]["clip"]
-    assert voter.post(f"/vote/{slug}/api/votes", json={"item": nxt_item, "answer": "person"}).status_code == 409
+    assert (
+        voter.post(
+            f"/vote/{slug}/api/votes", json={"item": nxt_item, "answer": "person"}
+        ).status_code
+        == 409
+    )
     assert c.post(f"/api/studies/{sid}/close", headers=AUTH).json()["status"] == "closed"
     assert c.post(f"/api/studies/{sid}/open", headers=AUTH).status_code == 409
     listed = c.get("/api/studies", headers=AUTH).json()["items"]

@@ -19,6 +19,7 @@ from backend.app import create_app
 from backend.settings import Settings
 from backend.studies.limits import Limiter, VoteLimits
 from tests.backend.study_data import make_sources
+from tests.db import fixtures
 
 TOKEN = "vote-token-0123456789abcdef"
 AUTH = {"Authorization": f"Bearer {TOKEN}"}
@@ -54,7 +55,7 @@ def test_a_voter_who_sees_everything_but_the_motion_stays_at_chance(served) -> N
     observed: list[dict[str, object]] = []
     truth_of: dict[str, str] = {}
     pages = set()
-    for v in range(N_STUDIES):
+    for _ in range(N_STUDIES):
         sid, slug = _study(c, humans, ev, n_clips=N_ITEMS)
         voter = TestClient(c.app)
         pages.add(voter.get(f"/vote/{slug}").content)
@@ -145,9 +146,12 @@ def test_ballot_stuffing_counts_once(served) -> None:
     res = c.get(f"/api/studies/{sid}/results", headers=AUTH).json()
     assert res["n"] == 1 and res["voters"] == 1
     # A vote without a voter cookie is refused; the next item moves on.
-    assert TestClient(c.app).post(
-        f"/vote/{slug}/api/votes", json={"item": item, "answer": "person"}
-    ).status_code == 403
+    assert (
+        TestClient(c.app)
+        .post(f"/vote/{slug}/api/votes", json={"item": item, "answer": "person"})
+        .status_code
+        == 403
+    )
     assert voter.get(f"/vote/{slug}/api/next").json()["item"] != item
 
 
@@ -188,6 +192,29 @@ def test_voting_side_shares_no_cookie_and_errors_alike(served) -> None:
     assert a.headers["cache-control"] == "no-store"
     # The voting page asks nothing of the admin API.
     js = (Path(__file__).resolve().parents[2] / "web/js/vote.js").read_text()
-    assert 'const base = `/vote/${encodeURIComponent(slug)}/api`;' in js
+    assert "const base = `/vote/${encodeURIComponent(slug)}/api`;" in js
     assert '"/api' not in js and "`/api" not in js and "'/api" not in js
     assert "lib/api.js" not in js and "shell.js" not in js
+
+
+any_db_url = fixtures.any_db_url
+
+
+def test_voting_works_on_every_store(any_db_url: str) -> None:
+    app = create_app(Settings(db_url=any_db_url, admin_token=TOKEN))
+    app.state.vote_limits = VoteLimits(Limiter(0), Limiter(0), Limiter(0))
+    humans, ev = make_sources(app.state.db, humans=2, agent_rounds=2, seconds=60.0)
+    with TestClient(app) as c:
+        sid, slug = _study(c, humans, ev, n_clips=4, show_labels=True)
+        voter = TestClient(app)
+        assert voter.post(f"/vote/{slug}/api/start", json={}).status_code == 200
+        item = voter.get(f"/vote/{slug}/api/next").json()["item"]
+        first = voter.post(f"/vote/{slug}/api/votes", json={"item": item, "answer": "person"})
+        again = voter.post(f"/vote/{slug}/api/votes", json={"item": item, "answer": "computer"})
+        assert first.json()["stored"] and not again.json()["stored"]
+        assert again.json()["your_answer"] == "person" and first.json()["done"] == 1
+        assert c.get(f"/api/studies/{sid}/results", headers=AUTH).json()["n"] == 1
+        c.post(f"/api/studies/{sid}/pause", headers=AUTH)
+        nxt = voter.get(f"/vote/{slug}/api/next").json()["item"]
+        late = voter.post(f"/vote/{slug}/api/votes", json={"item": nxt, "answer": "person"})
+        assert late.status_code == 409

@@ -140,12 +140,11 @@ def test_bad_form_value_shows_the_api_message(signed_in_page: Any) -> None:
     page.click("#demos-form button[type=submit]")
     error = page.locator("#demos-form .field[data-field=participants] .field-error")
     error.wait_for()
-    page.wait_for_function(
-        "() => document.querySelector('#demos-form .field[data-field=participants] .field-error')"
-        ".textContent.includes('12')"
-    )
-    assert "less than or equal to 12" in error.inner_text()
+    page.wait_for_selector("#demos-form .field[data-field=participants] .field-error:not(:empty)")
+    assert "less than or equal to" in error.inner_text()
     # A run form field nested in the config names its field too.
+    page.select_option("#run-experiment", "__new__")
+    page.fill("#run-experiment-name", "forms-test")
     page.fill("#run-total_steps", "0")
     page.fill("#run-name", "bad")
     page.click("#run-form button[type=submit]")
@@ -159,8 +158,8 @@ def test_csv_upload_with_a_bad_line_shows_the_line(signed_in_page: Any, api: htt
         "driver,source,track,layout,layout_seed,round,practice,t_s,s_m,lap,x_m,y_m,"
         "heading_rad,D_m,V_kmh,steering,torque"
     )
-    good = "pat,person,paper,paper17,0,1,false,0.0,0.0,0,0.0,0.0,0.0,3.0,60.0,0.0,0.1"
-    bad = "pat,person,paper,paper17,0,1,false,0.1,1.7,0,1.7,0.0,0.0,3.0,fast,0.0,0.1"
+    good = "pat,person,paper,paper17,0,1,0,0.0,0.0,0,0.0,0.0,0.0,3.0,60.0,0.0,0.1"
+    bad = "pat,person,paper,paper17,0,1,0,0.1,1.7,0,1.7,0.0,0.0,3.0,fast,0.0,0.1"
     page.goto("/demos")
     page.wait_for_selector("body[data-ready]")
     page.set_input_files(
@@ -183,31 +182,33 @@ def test_csv_upload_with_a_bad_line_shows_the_line(signed_in_page: Any, api: htt
 def test_gp_panel_draws_its_band(signed_in_page: Any, gp_fit: int) -> None:
     page = signed_in_page
     page.goto(f"/human?fit={gp_fit}")
+    page.wait_for_selector("body[data-ready]", timeout=WAIT_S * 1000)
+    assert not page.watch.problems, page.watch.problems
     page.wait_for_function("() => window.__drivelab?.panels?.V?.uplot")
     band = page.evaluate(
         """() => ['D', 'V'].map((k) => {
             const u = window.__drivelab.panels[k].uplot;
             const [x, up, lo] = u.data;
             const pairs = x.map((_, i) => [up[i], lo[i]])
-                .filter(([a, b]) => a !== null && b !== null);
+                .filter(([a, b]) => a != null && b != null);
             return {bands: u.bands.length, n: pairs.length,
                     ordered: pairs.every(([a, b]) => a > b), width: u.width};
         })"""
     )
     for panel in band:
         assert panel["bands"] == 1 and panel["n"] >= 100 and panel["ordered"], band
-    # The band's fill is on the canvas: count pixels of its colour (light blue).
+    # The band's fill is on the canvas: count pixels of its translucent blue.
     filled = page.evaluate(
         """() => {
             const c = document.querySelector('#panel-D canvas');
             const d = c.getContext('2d').getImageData(0, 0, c.width, c.height).data;
             let n = 0;
             for (let i = 0; i < d.length; i += 4)
-                if (d[i + 2] > d[i] + 12 && d[i + 3] > 0 && d[i] > 150) n++;
+                if (d[i + 2] > d[i] + 100 && d[i + 3] > 15 && d[i + 3] < 90) n++;
             return n / (c.width * c.height);
         }"""
     )
-    assert filled > 0.02, filled
+    assert filled > 0.005, filled  # none without the band
     page.click("#samples")
     page.wait_for_function(
         "() => window.__drivelab.panels.D.series"

@@ -10,7 +10,7 @@ import numpy as np
 
 from tests.browser.conftest import screenshot
 
-SHORT = "track=gen314&layout=paper17&round_length_m=40"
+SHORT = "track=gen314&layout=paper17&round_length_m=60"
 END_TIMEOUT_MS = 30_000
 
 
@@ -66,7 +66,7 @@ def test_keyboard_rounds_crash_and_dropped_connection(signed_in_page, live_serve
     for d in drives[1:]:
         cols = _api(live_server, f"/api/drives/{d['id']}/samples")["columns"]
         assert np.allclose(np.diff(cols["t_s"]), 0.1)
-        assert cols["s_m"][-1] >= 40.0
+        assert cols["s_m"][-1] >= 60.0
     with sqlite3.connect(live_server.home / "drivelab.db") as con:
         metas = [r[0] for r in con.execute("SELECT meta FROM drives ORDER BY id")]
     assert '"attempt_of": "1"' in metas[0] or '"attempt_of":"1"' in metas[0]

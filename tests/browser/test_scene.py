@@ -13,7 +13,7 @@ from backend.drive.session import DriveSession, SessionPlan
 from db import open_database
 from db.models import Evaluation, Experiment, Run
 from db.store import save_drive
-from tests.browser.conftest import screenshot
+from tests.browser.conftest import SCREENSHOTS
 
 
 def _evaluated_run(home: Any) -> int:
@@ -55,6 +55,7 @@ def _evaluated_run(home: Any) -> int:
 def test_embedded_view_connects_draws_and_follows(signed_in_page, live_server) -> None:
     run_id = _evaluated_run(live_server.home)
     page = signed_in_page
+    page.set_viewport_size({"width": 900, "height": 700})  # software WebGL pays per pixel
     page.goto(f"{live_server.url}/run?id={run_id}")
     frame_el = page.wait_for_selector("#scene-view iframe", timeout=20_000)
     assert frame_el.get_attribute("src") == f"http://127.0.0.1:{live_server.scene_port}/"
@@ -68,7 +69,8 @@ def test_embedded_view_connects_draws_and_follows(signed_in_page, live_server) -
     frame.wait_for_selector("text=2 drive(s)", timeout=30_000)
     page.wait_for_timeout(1500)  # a few frames of software WebGL
     frame_el.scroll_into_view_if_needed()
-    png = page.screenshot(clip=frame_el.bounding_box())
+    png = page.screenshot(clip=frame_el.bounding_box(), timeout=120_000)
     pixels = np.asarray(Image.open(io.BytesIO(png)).convert("L"), dtype=np.float64)
     assert pixels.std() > 8.0, "the 3D view is blank"
-    screenshot(page, "scene-run", full_page=False)
+    (SCREENSHOTS / "scene-run.png").parent.mkdir(parents=True, exist_ok=True)
+    (SCREENSHOTS / "scene-run.png").write_bytes(png)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 
 from workers.gp import DriverGP
-from workers.gp.synthetic import PAPER_TRACK_LENGTH_M, SyntheticRounds, synthetic_rounds
+from tests.gp.synthetic import PAPER_TRACK_LENGTH_M, SyntheticRounds, synthetic_rounds
 
 
 @pytest.fixture(scope="session")

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from workers.gp.synthetic import SyntheticRounds
+from tests.gp.synthetic import SyntheticRounds
 from workers.human.drive import COLUMNS, Drive
 from workers.sim import get_track
 

@@ -9,13 +9,13 @@ import pytest
 from tests.gp.helpers import rounds_to_drives
 from workers.cli.main import main
 from workers.gp import DriverGP
-from workers.gp.synthetic import synthetic_rounds
+from tests.gp.synthetic import synthetic_rounds
 
 
 def test_plot_writes_figure_4_and_5(expert_fit: DriverGP, tmp_path: Path) -> None:
     fit_path = tmp_path / "expert.npz"
     expert_fit.save(str(fit_path))
-    assert main(["gp", "plot", str(fit_path), "--out-dir", str(tmp_path), "--samples", "20"]) == 0
+    assert main(["gp", "plot", str(fit_path), "--out", str(tmp_path), "--samples", "20"]) == 0
     for name in ("expert_fig4_gp.png", "expert_fig5_samples.png"):
         png = tmp_path / name
         assert png.is_file() and png.read_bytes()[:4] == b"\x89PNG"
@@ -25,7 +25,7 @@ def test_compare_writes_json(expert_fit: DriverGP, tmp_path: Path) -> None:
     fit_path = tmp_path / "expert.npz"
     expert_fit.save(str(fit_path))
     out = tmp_path / "cmp.json"
-    args = ["gp", "compare", str(fit_path), str(fit_path), "--json", str(out), "--stride", "50"]
+    args = ["gp", "compare", str(fit_path), str(fit_path), "--out", str(out), "--stride", "50"]
     assert main(args) == 0
     assert out.is_file()
 

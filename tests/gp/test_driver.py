@@ -7,7 +7,7 @@ import pytest
 
 from tests.gp.helpers import rounds_to_drives
 from workers.gp import DriverGP
-from workers.gp.synthetic import SyntheticRounds
+from tests.gp.synthetic import SyntheticRounds
 
 
 def test_fit_from_drives_excludes_practice(short_track: SyntheticRounds) -> None:

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from workers.gp import ArcLengthGP, DriverGP
-from workers.gp.synthetic import SyntheticRounds
+from tests.gp.synthetic import SyntheticRounds
 
 
 def _inside(gp: ArcLengthGP, paths: np.ndarray) -> np.ndarray:

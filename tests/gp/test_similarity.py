@@ -10,7 +10,7 @@ import pytest
 
 from workers.gp import DriverGP, compare
 from workers.gp.similarity import gaussian_curves
-from workers.gp.synthetic import SyntheticRounds
+from tests.gp.synthetic import SyntheticRounds
 
 
 def test_identical_fits(expert_fit: DriverGP) -> None:

@@ -107,5 +107,5 @@ def test_cli_synth_export_plot(tmp_path):
                  "--no-practice"]) == 0  # fmt: skip
     assert [d.round for d in read_drives(csv)] == [2]
     png = tmp_path / "expert.png"
-    assert main(["demos", "plot", str(out), "--png", str(png), "--driver", "expert"]) == 0
+    assert main(["demos", "plot", str(out), "--out", str(png), "--driver", "expert"]) == 0
     assert png.read_bytes()[:4] == b"\x89PNG"

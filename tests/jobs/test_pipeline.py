@@ -22,6 +22,7 @@ from backend.schemas import RunIn
 from db import Database, open_database, queue
 from db.models import Checkpoint, Drive, Driver, Evaluation, GPFit, Job, MetricPoint, Run
 from tests.runner.helpers import wait_for
+from workers.jobs.train import KEEP_CHECKPOINTS
 from workers.runner.local import WorkerSettings, worker_loop
 
 FAST = WorkerSettings(exit_when_idle=True, poll_s=0.05, tick_s=0.05, heartbeat_s=0.3)
@@ -96,7 +97,10 @@ def test_train_and_evaluate(seeded: tuple[Database, int]) -> None:
         assert run is not None and run.status == "succeeded" and run.last_step == 3072
         cks = s.scalars(select(Checkpoint).where(Checkpoint.run_id == run_id)).all()
         assert cks and max(c.step for c in cks) == 3072
+        # the newest KEEP_CHECKPOINTS, stored relative to the artifact folder
+        assert len(cks) == KEEP_CHECKPOINTS
         for ck in cks:
+            assert not Path(ck.path).is_absolute() and not ck.path.startswith("..")
             data = (database.artifact_dir / ck.path).read_bytes()
             assert len(data) == ck.size_bytes and hashlib.sha256(data).hexdigest() == ck.sha256
         ev = s.scalars(select(Evaluation).where(Evaluation.run_id == run_id)).one()
@@ -153,13 +157,6 @@ def test_training_killed_mid_run_resumes_without_losing_or_repeating_metrics(
     # learner's own tests cover bit-exact resume within one process.
 
 
-def test_stored_path_is_relative_to_the_artifact_folder(seeded: tuple[Database, int]) -> None:
-    database, _ = seeded
-    with database.read() as s:
-        for ck in s.scalars(select(Checkpoint)):
-            assert not Path(ck.path).is_absolute()
-
-
 def test_results_through_the_api(seeded: tuple[Database, int]) -> None:
     from fastapi.testclient import TestClient
 
@@ -188,5 +185,7 @@ def test_results_through_the_api(seeded: tuple[Database, int]) -> None:
         evals = c.get("/api/evaluations", params={"run_id": run["id"]}).json()["items"]
         assert evals and evals[0]["rounds"] == 1
         queued = c.post(f"/api/runs/{run['id']}/evaluations", json={"rounds": 2})
-        assert queued.status_code == 202 and queued.json()["params"]["run_id"] == run["id"]
+        assert queued.status_code == 202, queued.text
+        job = c.get(f"/api/jobs/{queued.json()['job_id']}").json()
+        assert job["kind"] == "evaluate" and job["params"]["run_id"] == run["id"]
         assert c.post("/api/runs/999/evaluations", json={}).status_code == 404

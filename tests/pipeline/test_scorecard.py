@@ -9,7 +9,7 @@ import pytest
 
 from workers.gp.driver import DriverGP
 from workers.pipeline.references import DriverRun, static_runs
-from workers.pipeline.scorecard import ScorecardContext, rank, score_run, scorecard, table
+from workers.pipeline.scorecard import ScorecardContext, rank, scorecard, table
 
 LENGTH_M = 600.0
 CONTRACT_KEYS = ("driver", "kind", "D_in_band_hetero", "V_in_band_hetero", "speed_bias_kmh",
@@ -45,8 +45,21 @@ def ctx() -> ScorecardContext:
                             LENGTH_M)  # fmt: skip
 
 
-def test_a_new_session_of_the_expert_scores_like_the_expert(ctx: ScorecardContext) -> None:
-    row = score_run(_run("held-out", "expert-heldout", seed=3, rounds=7), ctx)
+@pytest.fixture(scope="module")
+def rows(ctx: ScorecardContext) -> dict[str, dict]:
+    """Every driver of these tests scored once (scoring fits a GP and trains the judge)."""
+    crash = _run("crasher", "agent", seed=5, rounds=7)
+    crash.collisions = 1
+    lane, speed = static_runs(ctx.hetero, rounds=7)
+    runs = [_run("held-out", "expert-heldout", seed=3, rounds=7),
+            _run("wanderer", "participant", seed=4, wander=0.5, speed=90.0), crash, lane,
+            speed]  # fmt: skip
+    ranked = scorecard(runs, ctx)
+    return {r["driver"]: r for r in ranked} | {"_ranked": ranked}  # type: ignore[dict-item]
+
+
+def test_a_new_session_of_the_expert_scores_like_the_expert(rows: dict) -> None:
+    row = rows["held-out"]
     assert row["D_in_band_hetero"] > 0.9 and row["V_in_band_hetero"] > 0.9
     assert abs(row["speed_bias_kmh"]) < 2.0
     assert 0.4 < row["D_var_ratio_median"] < 2.5
@@ -55,30 +68,52 @@ def test_a_new_session_of_the_expert_scores_like_the_expert(ctx: ScorecardContex
     json.dumps(row)  # JSON-ready: no numpy scalars, no NaN
 
 
-def test_a_wandering_fast_driver_scores_worse_and_is_caught(ctx: ScorecardContext) -> None:
-    good = score_run(_run("held-out", "expert-heldout", seed=3, rounds=7), ctx)
-    bad = score_run(_run("wanderer", "participant", seed=4, wander=0.5, speed=90.0), ctx)
+def test_a_wandering_fast_driver_scores_worse_and_is_caught(rows: dict) -> None:
+    good, bad = rows["held-out"], rows["wanderer"]
     assert bad["D_in_band_hetero"] < good["D_in_band_hetero"]
     assert bad["speed_bias_kmh"] == pytest.approx(10.0, abs=1.5)
     assert bad["V_in_band_hetero"] < 0.2
     assert bad["D_var_ratio_median"] > 5.0
     assert bad["c2st_accuracy"] > 0.9
-    rows = rank([bad, good])
-    assert [r["driver"] for r in rows] == ["held-out", "wanderer"] and rows[0]["rank"] == 1
+    assert [r["driver"] for r in rank([bad, good])] == ["held-out", "wanderer"]
 
 
-def test_static_references_have_no_lap_to_lap_variance(ctx: ScorecardContext) -> None:
-    lane, speed = static_runs(ctx.hetero, rounds=7)
-    row = score_run(lane, ctx)
-    assert row["kind"] == "static" and row["D_var_ratio_median"] == pytest.approx(0.0)
-    assert row["c2st_channels"] == ["D", "V"] and row["D_kl"] is None
-    assert score_run(speed, ctx)["V_var_ratio_median"] == pytest.approx(0.0)
+def test_static_references_have_no_lap_to_lap_variance(rows: dict) -> None:
+    lane = next(r for r in rows["_ranked"] if r["driver"].startswith("constant lane"))
+    speed = next(r for r in rows["_ranked"] if r["driver"].startswith("constant speed"))
+    assert lane["kind"] == "static" and lane["D_var_ratio_median"] == pytest.approx(0.0)
+    assert lane["c2st_channels"] == ["D", "V"] and lane["D_kl"] is None
+    assert speed["V_var_ratio_median"] == pytest.approx(0.0)
 
 
-def test_a_collision_ranks_last_and_the_table_lists_every_row(ctx: ScorecardContext) -> None:
-    crash = _run("crasher", "agent", seed=3, rounds=7)
-    crash.collisions = 1
-    rows = scorecard([crash, _run("agent", "agent", seed=5, rounds=7)], ctx)
-    assert rows[-1]["driver"] == "crasher"
-    text = table(rows)
-    assert "crasher" in text and "agent" in text and "synthetic" in text
+def test_a_collision_ranks_last_and_the_table_lists_every_row(rows: dict) -> None:
+    ranked = rows["_ranked"]
+    assert ranked[-1]["driver"] == "crasher" and ranked[0]["rank"] == 1
+    text = table(ranked)
+    assert "crasher" in text and "held-out" in text and "synthetic" in text
+
+
+def test_an_evaluation_gets_the_contract_keys(
+    ctx: ScorecardContext, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import workers.pipeline.scorecard as sc
+    from workers.pipeline.evaluation import EvalResult
+
+    monkeypatch.setattr(sc, "reference_context", lambda *a, **k: ctx)
+    run = _run("agent", "agent", seed=6, rounds=7)
+    trace = {"s": run.station_in_lap, "station_in_lap": run.station_in_lap, "D": run.D,
+             "V": run.V, "steering": run.steering, "torque": run.torque}  # fmt: skip
+    nan = float("nan")
+    res = EvalResult(7, 0, {"rounds_completed": 1}, run.D.size, nan, nan, nan, nan, nan,
+                     trace, np.zeros(run.D.size, np.int64))  # fmt: skip
+    res.scorecard_flat, res.scorecard = sc.evaluation_scorecard(
+        [("agent (deterministic)", res)], "paper", "paper17", None
+    )
+    out = res.summary()
+    for key in ("D_in_band_hetero", "V_in_band_hetero", "D_var_ratio_median",
+                "V_var_ratio_median", "c2st_accuracy", "scorecard"):  # fmt: skip
+        assert key in out
+    assert out["D_in_band_hetero"] > 0.8
+    (row,) = out["scorecard"]
+    assert row["driver"] == "agent (deterministic)" and row["kind"] == "agent"
+    assert all(k in row for k in CONTRACT_KEYS)

@@ -54,7 +54,9 @@ def test_cli_train_on_the_simulator(trained: Path) -> None:
 def test_cli_evaluate_json_and_png(trained: Path, capsys: pytest.CaptureFixture[str]) -> None:
     ckpt = trained / "checkpoints" / "last.pt"
     png = trained / "cmp.png"
-    rc = main(["evaluate", str(ckpt), "--rounds", "1", "--json", "--out", str(png)])
+    # The scorecard's reference drivers take minutes: tests/pipeline checks it on a tiny case.
+    rc = main(["evaluate", str(ckpt), "--rounds", "1", "--json", "--no-scorecard", "--out",
+               str(png)])  # fmt: skip
     assert rc == 0
     out = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     for key in ("rounds_completed", "collisions", "D_in_band", "V_in_band", "speed_bias_kmh"):

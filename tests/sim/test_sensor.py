@@ -85,3 +85,49 @@ def test_every_ray_reads_minus_one_off_road():
             break
     assert info["end_reason"] == "off_road"
     assert np.all(obs[22:] == -1.0)
+
+
+def _joint_cases():
+    from workers.sim.track import P_S0
+
+    for name in ("paper", "gen314"):
+        t = get_track(name)
+        for s0 in t.table[:, P_S0]:
+            yield name, t, float(s0)
+
+
+def test_rays_at_every_piece_joint_of_both_tracks_see_both_edges():
+    """A car exactly at a joint of two pieces: the perpendicular rays meet each edge at the
+    shared point of the two pieces' edge primitives (the reported bug: 300 m or the far
+    edge there, rejected by both pieces by a rounding hair)."""
+    bad = []
+    for name, t, s0 in _joint_cases():
+        geo = SensorGeometry.build(t, None)
+        for d in (-3.0, 0.0, 3.0):
+            x, y, h = t.pose(s0, d)
+            out = np.zeros(NUM_RAYS)
+            cast_rays(x, y, h, geo.segments, geo.arcs, np.cos(RAY_OFFSETS_RAD),
+                      np.sin(RAY_OFFSETS_RAD), RANGE_M, out)  # fmt: skip
+            right, left = out[ray_index(270)], out[ray_index(90)]
+            if abs(right - (6 - d)) > TOL_M or abs(left - (6 + d)) > TOL_M:
+                bad.append(f"{name} s={s0:.1f} D={d}: right {right:.2f}, left {left:.2f}")
+    assert not bad, "\n".join(bad)
+
+
+def test_rays_aimed_at_every_joint_point_of_an_edge_stop_there():
+    """From 15 m before a joint, a ray aimed exactly at the joint's point on the right edge
+    cannot pass through the edge there: it reads at most the distance to that point."""
+    bad = []
+    k = ray_index(330)  # 30° to the right of the heading
+    for name, t, s0 in _joint_cases():
+        geo = SensorGeometry.build(t, None)
+        jx, jy, _ = t.pose(s0, 6.0)
+        x, y, _ = t.pose(s0 - 15.0, 3.0)
+        aim = np.arctan2(jy - y, jx - x)
+        out = np.zeros(NUM_RAYS)
+        cast_rays(x, y, aim - RAY_OFFSETS_RAD[k], geo.segments, geo.arcs,
+                  np.cos(RAY_OFFSETS_RAD), np.sin(RAY_OFFSETS_RAD), RANGE_M, out)  # fmt: skip
+        dist = float(np.hypot(jx - x, jy - y))
+        if out[k] > dist + 1e-6:
+            bad.append(f"{name} s={s0:.1f}: {out[k]:.3f} m, the joint is {dist:.3f} m away")
+    assert not bad, "\n".join(bad)

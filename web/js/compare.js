@@ -90,7 +90,7 @@ async function drawFinals() {
     $("finals").replaceChildren(el("p", { class: "empty" }, "Pick runs to see their final evaluations."));
     return;
   }
-  const evs = await Promise.all(picked.map((id) => api.get("/api/evaluations", { run_id: id, limit: 1000 }).then((p) => p.items.at(-1) ?? null)));
+  const evs = await Promise.all(picked.map((id) => api.get("/api/evaluations", { run_id: id, limit: 1000 }).then((p) => p.items.filter((e) => (e.status ?? "succeeded") === "succeeded").at(-1) ?? null)));
   const band = (ev, k) => ev?.similarity?.band?.[k];
   const rows = picked.map((id, i) => ({ id, ev: evs[i], run: runs.find((r) => r.id === id) }));
   renderTable($("finals"), {

@@ -17,6 +17,7 @@ const TICK_MS = 100; // the simulator's 10 Hz
 const STEER_RATE_PER_S = 2.2; // keyboard steering ramps to full lock in about 0.45 s
 const STEER_RETURN_PER_S = 3.5; // and back to straight a little faster
 const PEDAL_RATE_PER_S = 3.0;
+const MAX_PIXELS = 360_000; // drawn pixels at most: software WebGL pays for each one
 const RESEND_MS = 100; // controls are sent on change, and at least this often
 const RECONNECT_DELAYS_MS = [500, 1000, 2000, 4000, 8000];
 const SESSIONS_KEY = "drivelab.drive.sessions"; // participant -> session key, this browser
@@ -61,7 +62,7 @@ const held = new Set();
 const controls = { steering: 0, torque: 0 };
 let seq = 0;
 let lastSent = { steering: NaN, torque: NaN, at: 0 };
-let pending = null; // {t, seq, ackedAt}: the newest key press, until a frame shows its effect
+let pending = null; // {t, seq, ackedAt}: a key press (or release), until a frame shows its effect
 let inputSource = "keyboard";
 
 function isKey(code, what) {
@@ -83,11 +84,11 @@ document.addEventListener("keydown", (e) => {
   e.preventDefault();
   if (!held.has(e.code)) {
     held.add(e.code);
-    if (running && !e.repeat) pending = { t: e.timeStamp || performance.now(), seq: null, ackedAt: null };
+    if (running && !e.repeat && !pending) pending = { t: e.timeStamp || performance.now(), seq: null, ackedAt: null };
   }
 });
 document.addEventListener("keyup", (e) => {
-  if (held.delete(e.code) && running) pending = { t: e.timeStamp || performance.now(), seq: null, ackedAt: null };
+  if (held.delete(e.code) && running && !pending) pending = { t: e.timeStamp || performance.now(), seq: null, ackedAt: null };
 });
 window.addEventListener("blur", () => held.clear());
 
@@ -177,7 +178,7 @@ let lastPadCheck = 0;
 let padCount = 0;
 let lastFrame = performance.now();
 function frame(now) {
-  const dt = Math.min(0.1, (now - lastFrame) / 1000);
+  const dt = Math.min(0.25, (now - lastFrame) / 1000); // a slow frame still ramps in time
   lastFrame = now;
   const pad = selectedPad();
   if (pad) padControls(pad);
@@ -219,7 +220,7 @@ async function ensureView(plan) {
   if (plan.layout_seed) query.layout_seed = plan.layout_seed;
   const geometry = await api.get(`/api/tracks/${encodeURIComponent(plan.track)}/geometry`, query);
   if (view) view.dispose();
-  view = createRoad3D(canvas, geometry, { camera: "chase" });
+  view = createRoad3D(canvas, geometry, { camera: "chase", maxPixels: MAX_PIXELS });
   viewPlace = place;
 }
 new ResizeObserver(() => view && view.resize()).observe(canvas);

@@ -38,14 +38,16 @@ const inLap = (cols, L) => {
 };
 
 async function loadFitChoices() {
-  const fits = await getAll("/api/gp-fits");
+  // Fits still queued or running are listed but cannot be picked: they have no band yet.
+  const all = await getAll("/api/gp-fits");
   const select = $("fit");
-  select.replaceChildren(...fits.map((f) => el("option", { value: f.id }, `#${f.id} ${f.name} (${f.source})`)));
-  return fits;
+  select.replaceChildren(...all.map((f) => el("option", { value: f.id, disabled: f.status !== "succeeded" },
+    `#${f.id} ${f.name || "(fitting)"} (${f.source})${f.status === "succeeded" ? "" : `: ${f.status}`}`)));
+  return all.filter((f) => f.status === "succeeded");
 }
 
 async function loadEvaluationChoices() {
-  const evs = await getAll("/api/evaluations");
+  const evs = (await getAll("/api/evaluations")).filter((e) => (e.status ?? "succeeded") === "succeeded");
   const select = $("evaluation");
   const keep = select.value;
   select.replaceChildren(el("option", { value: "" }, "none"), ...evs.slice().reverse().map((e) => el("option", { value: e.id }, `#${e.id}: run ${e.run_id}, ${e.mode}, ${e.completed}/${e.rounds} rounds`)));

@@ -45,10 +45,11 @@ const syncExperiment = () => { $("run-experiment-name").hidden = expSelect.value
 expSelect.addEventListener("change", syncExperiment);
 syncExperiment();
 
-const fitChoices = fits.items.map((f) => f.id);
+const readyFits = fits.items.filter((f) => (f.status ?? "succeeded") === "succeeded");
+const fitChoices = readyFits.map((f) => f.id);
 buildFields($("run-fields"), runSpec.fields, {
   prefix: "run-", choices: { gp_fit_id: fitChoices },
-  hints: { gp_fit_id: fits.items.length ? `empty: the newest (${fits.items.map((f) => `${f.id}: ${f.name} (${f.source})`).slice(0, 3).join(", ")})` : "no GP fit yet: queue one below" },
+  hints: { gp_fit_id: readyFits.length ? `empty: the newest (${readyFits.map((f) => `${f.id}: ${f.name} (${f.source})`).slice(0, 3).join(", ")})` : "no GP fit yet: queue one below" },
 });
 buildFields($("run-config"), runSpec.config, { prefix: "run-", choices: place });
 // Advanced options start empty: only what the user types is sent.

@@ -38,7 +38,8 @@ async function loadLookups() {
   }
   select.value = keep;
   for (const f of fits.items) state.fits.set(f.id, f);
-  state.latestFitSource = fits.items[0]?.source ?? null;  // newest first
+  // A run without a fit trains on the newest finished one (newest first in the list).
+  state.latestFitSource = fits.items.find((f) => (f.status ?? "succeeded") === "succeeded")?.source ?? null;
 }
 
 function isSynthetic(run) {

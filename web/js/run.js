@@ -152,7 +152,7 @@ async function loadRun() {
   run = await api.get(`/api/runs/${runId}`);
   const [exp, fit] = await Promise.all([
     api.get(`/api/experiments/${run.experiment_id}`),
-    run.gp_fit_id ? api.get(`/api/gp-fits/${run.gp_fit_id}`).catch(() => null) : api.get("/api/gp-fits", { limit: 1 }).then((p) => p.items[0] ?? null),
+    run.gp_fit_id ? api.get(`/api/gp-fits/${run.gp_fit_id}`).catch(() => null) : api.get("/api/gp-fits", { limit: 1, status: "succeeded" }).then((p) => p.items[0] ?? null),
   ]);
   document.title = `${run.name} · drivelab`;
   $("title").replaceChildren(`Run ${run.name} `, el("span", { class: "muted" }, `#${run.id}`), " ", statusPill(run.status));
@@ -222,12 +222,13 @@ async function refreshCheckpoints(force = false) {
 
 async function loadEvaluations() {
   const page = await api.get("/api/evaluations", { run_id: runId, limit: 1000 });
+  const done = page.items.filter((r) => (r.status ?? "succeeded") === "succeeded");
   const ev = (r, k) => r.similarity?.band?.[k];
   renderTable($("evaluations"), {
     columns: [
       { key: "id", label: "Evaluation", render: (r) => el("a", { href: `/human?evaluation=${r.id}` }, `#${r.id}`) },
-      { key: "mode", label: "Mode" },
-      { key: "completed", label: "Rounds", num: true, render: (r) => `${r.completed} / ${r.rounds}` },
+      { key: "mode", label: "Mode", render: (r) => (r.status && r.status !== "succeeded" ? el("span", {}, r.mode, " ", statusPill(r.status)) : r.mode) },
+      { key: "completed", label: "Rounds", num: true, render: (r) => `${r.completed ?? "–"} / ${r.rounds}` },
       { key: "collisions", label: "Collisions", num: true, render: (r) => String(r.collisions) },
       { key: "D", label: "D in band", num: true, render: (r) => fmtPct(ev(r, "D_in_band")) },
       { key: "V", label: "V in band", num: true, render: (r) => fmtPct(ev(r, "V_in_band")) },
@@ -237,7 +238,7 @@ async function loadEvaluations() {
     rows: page.items.slice().reverse(), caption: "newest first",
     empty: "No evaluation yet: evaluate a checkpoint with the form above.",
   });
-  const newest = page.items.at(-1);
+  const newest = done.at(-1);
   const card = newest?.similarity?.scorecard ?? newest?.scorecard;
   $("scorecard").replaceChildren();
   if (Array.isArray(card) && card.length) {
@@ -307,7 +308,7 @@ if (run) {
   const live = subscribe({}, {
     metrics: (d) => { if (d.run_id === runId) (held ? held.push(d) : onMetrics(d)); },
     job: (d) => {
-      if (d.kind === "evaluate" && ["succeeded", "failed"].includes(d.status)) loadEvaluations();
+      if (d.kind === "evaluate") loadEvaluations();
       if (d.id === run.job_id && d.status !== run.status) loadRun();
     },
     run: (d) => { if (d.status !== run.status) loadRun(); },

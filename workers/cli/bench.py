@@ -16,6 +16,7 @@ BENCHMARKS: dict[str, str] = {
     "rl": "workers.rl.bench",  # PPO-MDN from scratch: learning curve and evaluation
     "api": "backend.bench",  # the service under a poll storm
     "drive": "backend.drive.bench",  # drive page: key-to-frame latency, fps, CPU per session
+    "voting": "backend.studies.bench",  # Turing test: concurrent voters, p99, nothing lost
 }
 
 

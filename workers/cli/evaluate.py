@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -50,6 +51,14 @@ def register(subparsers: Any) -> None:
     add_place_flags(p, default="the checkpoint's, the checkpoint's")
     p.add_argument("--json", action="store_true", help="print one JSON object (the result)")
     p.add_argument(
+        "--scorecard",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="rank the agent (both modes) among the reference drivers: held-out expert, "
+        "participants, scripted baseline, static traces (default: on with --json; the "
+        "references are driven once and cached, minutes the first time)",
+    )
+    p.add_argument(
         "--out", type=Path, default=None, help="write a PNG of the agent against the expert's band"
     )
     p.set_defaults(func=handle)
@@ -69,7 +78,13 @@ def handle(args: argparse.Namespace) -> int:
         raise UserError("name a checkpoint (e.g. out/train/checkpoints/last.pt) or --pretrained")
     else:
         ckpt = args.checkpoint
-    ev = evaluate_checkpoint(ckpt, args.rounds, args.mode, args.seed, **place_kwargs(args))
+    with_card = args.json if args.scorecard is None else args.scorecard
+
+    def say(frac: float, text: str) -> None:
+        print(f"scorecard references: {text} ({frac:.0%})", file=sys.stderr, flush=True)
+
+    ev = evaluate_checkpoint(ckpt, args.rounds, args.mode, args.seed, **place_kwargs(args),
+                             scorecard=with_card, progress=say)  # fmt: skip
     result = ev.result
     if args.out is not None:
         from workers.pipeline.plots import comparison_png
@@ -92,4 +107,8 @@ def handle(args: argparse.Namespace) -> int:
         print(f"  GP {k:<24}{v:.3f}")
     if args.out is not None:
         print(f"  figure            {args.out}")
+    if result.scorecard is not None:
+        from workers.pipeline.scorecard import table
+
+        print(table(result.scorecard))
     return 0

@@ -7,6 +7,8 @@ import json
 from pathlib import Path
 from typing import Any
 
+from workers.errors import UserError
+
 
 def _progress_bar(desc: str) -> tuple[Any, Any]:
     """A tqdm bar and a progress(fraction, message) callback that drives it."""
@@ -27,17 +29,17 @@ def _read_demos(path: str) -> list[Any]:
     """Drives from a CSV file or a folder of CSV files (workers.human's CSV format)."""
     p = Path(path)
     if not p.exists():
-        raise ValueError(f"{p} does not exist; pass a CSV file or a folder of CSV drives")
+        raise UserError(f"{p} does not exist; pass a CSV file or a folder of CSV drives")
     try:
         from workers.human.csvio import read_drives
     except ImportError as exc:
-        raise ValueError(
+        raise UserError(
             "this drivelab has no CSV reader (workers.human.csvio.read_drives); "
             "use --synthetic-expert instead"
         ) from exc
     files = sorted(p.glob("*.csv")) if p.is_dir() else [p]
     if not files:
-        raise ValueError(f"no *.csv files in {p}; export drives with the demos page or CLI")
+        raise UserError(f"no *.csv files in {p}; export drives with the demos page or CLI")
     drives: list[Any] = []
     for f in files:
         drives += list(read_drives(f))
@@ -49,13 +51,13 @@ def _track_length(drives: list[Any], given: float | None) -> float:
         return float(given)
     tracks = sorted({d.track for d in drives})
     if len(tracks) != 1:
-        raise ValueError(f"drives on several tracks ({', '.join(tracks)}); fit one track at a time")
+        raise UserError(f"drives on several tracks ({', '.join(tracks)}); fit one track at a time")
     from workers.sim import get_track
 
     try:
         return float(get_track(tracks[0]).length_m)
     except ValueError as exc:
-        raise ValueError(f"{exc}; or pass --track-length-m") from exc
+        raise UserError(f"{exc}; or pass --track-length-m") from exc
 
 
 def _fit(args: argparse.Namespace) -> int:
@@ -68,14 +70,14 @@ def _fit(args: argparse.Namespace) -> int:
     elif args.demos:
         drives = _read_demos(args.demos)
     else:
-        raise ValueError("pass DEMOS (a CSV file or folder) or --synthetic-expert")
+        raise UserError("pass DEMOS (a CSV file or folder) or --synthetic-expert")
     if args.driver:
         drives = [d for d in drives if d.driver == args.driver]
         if not drives:
-            raise ValueError(f"no drives of driver {args.driver!r} in {args.demos}")
+            raise UserError(f"no drives of driver {args.driver!r} in {args.demos}")
     drivers = sorted({d.driver for d in drives})
     if len(drivers) > 1:
-        raise ValueError(f"demos of several drivers ({', '.join(drivers)}); choose with --driver")
+        raise UserError(f"demos of several drivers ({', '.join(drivers)}); choose with --driver")
     length = _track_length(drives, args.track_length_m)
     fit = DriverGP(length, noise=args.noise, grid_step_m=args.grid_step_m)
     bar, progress = _progress_bar("gp fit")
@@ -103,7 +105,7 @@ def _plot(args: argparse.Namespace) -> int:
     from workers.gp.plots import figure4, figure5
 
     fit = DriverGP.load(args.fit)
-    out_dir = Path(args.out_dir)
+    out_dir = Path(args.out)
     out_dir.mkdir(parents=True, exist_ok=True)
     zoom = tuple(args.zoom) if args.zoom else None
     stem = Path(args.fit).stem
@@ -123,6 +125,13 @@ def _compare(args: argparse.Namespace) -> int:
     from workers.gp import DriverGP, compare
 
     result = compare(DriverGP.load(args.human), DriverGP.load(args.agent))
+    if args.out:
+        Path(args.out).write_text(json.dumps(result.to_dict(stride=args.stride)))
+    if args.json:
+        from workers.pipeline.report import json_safe
+
+        print(json.dumps(json_safe(result.summary())))
+        return 0
     for name, s in result.summary().items():
         print(
             f"{name}: inside human band {100 * float(s['fraction_inside']):.1f} %, "
@@ -130,9 +139,8 @@ def _compare(args: argparse.Namespace) -> int:
             f"W2 {float(s['mean_w2']):.3f}, Hellinger {float(s['mean_hellinger']):.3f}, "
             f"band IoU {float(s['band_iou']):.3f}"
         )
-    if args.json:
-        Path(args.json).write_text(json.dumps(result.to_dict(stride=args.stride)))
-        print(f"wrote {args.json}")
+    if args.out:
+        print(f"wrote {args.out}")
     return 0
 
 
@@ -146,7 +154,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
     fit.add_argument("--driver", help="fit this driver's drives only")
     fit.add_argument("--track-length-m", type=float, help="default: from the drives' track")
     fit.add_argument(
-        "--noise", choices=("homoscedastic", "heteroscedastic"), default="homoscedastic"
+        "--noise",
+        choices=("homoscedastic", "heteroscedastic"),
+        default="homoscedastic",
+        help="one noise level along s, or one per station (default homoscedastic)",
     )
     fit.add_argument("--grid-step-m", type=float, default=1.0, help="evaluation grid step")
     fit.add_argument(
@@ -157,17 +168,18 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
 
     plot = sub.add_parser("plot", help="write Figure 4 and Figure 5 style PNGs of a fit")
     plot.add_argument("fit", metavar="FIT", help="file written by `drivelab gp fit`")
-    plot.add_argument("--out-dir", default=".", help="folder for the PNGs")
+    plot.add_argument("--out", default=".", metavar="DIR", help="folder for the PNGs")
     plot.add_argument("--samples", type=int, default=100, help="sample paths in Figure 5")
-    plot.add_argument("--seed", type=int, default=0)
+    plot.add_argument("--seed", type=int, default=0, help="seed of the sample paths")
     plot.add_argument(
         "--zoom", type=float, nargs=2, metavar=("START_M", "END_M"), help="zoom panel range"
     )
     plot.set_defaults(func=_plot)
 
     cmp_ = sub.add_parser("compare", help="human-likeness of an agent fit along s")
-    cmp_.add_argument("human", metavar="HUMAN_FIT")
-    cmp_.add_argument("agent", metavar="AGENT_FIT")
-    cmp_.add_argument("--json", help="write summary and per-s curves to this JSON file")
+    cmp_.add_argument("human", metavar="HUMAN_FIT", help="the human's fit (drivelab gp fit)")
+    cmp_.add_argument("agent", metavar="AGENT_FIT", help="the agent's fit")
+    cmp_.add_argument("--out", metavar="FILE", help="write summary and per-s curves as JSON")
+    cmp_.add_argument("--json", action="store_true", help="print one JSON object (the summary)")
     cmp_.add_argument("--stride", type=int, default=1, help="keep every n-th grid point")
     cmp_.set_defaults(func=_compare)

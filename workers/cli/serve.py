@@ -8,8 +8,8 @@ import sys
 import time
 from typing import Any
 
-# Two: the API is bound by the interpreter under load, and two processes served a poll storm
-# at 1.4-1.9x the rate of one on a 2-core machine (`python -m backend.bench --api-processes 1`).
+# Two: the API is bound by the interpreter under load, and two processes serve a poll storm
+# faster than one (README, "Service": `python -m backend.bench --api-processes 1`).
 DEFAULT_API_PROCESSES = min(2, os.cpu_count() or 1)
 
 

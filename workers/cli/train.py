@@ -98,13 +98,11 @@ def handle(args: argparse.Namespace) -> int:
 
     from tqdm import tqdm
 
-    from workers.pipeline.training import setup_training
+    from workers.pipeline.training import train
     from workers.rl.callbacks import FunctionCallback
-    from workers.rl.train import train
 
     config = config_from_args(args)
     meta = {"command": shlex.join(["drivelab", *sys.argv[1:]]), "seed": str(config.seed)}
-    trainer = setup_training(config, args.out, meta=meta)
     bar = None if args.no_progress else tqdm(total=config.total_steps, unit="step", smoothing=0.1)
 
     def on_update(trainer: Any, row: dict[str, Any]) -> None:
@@ -121,7 +119,8 @@ def handle(args: argparse.Namespace) -> int:
         )
 
     try:
-        summary = train(trainer, [FunctionCallback(on_update=on_update)], resume=args.resume)
+        summary = train(config, args.out, callbacks=[FunctionCallback(on_update=on_update)],
+                        resume=args.resume, meta=meta)  # fmt: skip
     finally:
         if bar is not None:
             bar.close()

@@ -31,7 +31,6 @@ import numpy as np
 
 from workers.gp.driver import DriverGP
 from workers.gp.estimator import ArcLengthGP
-from workers.gp.synthetic import PAPER_TRACK_LENGTH_M, synthetic_rounds
 from workers.gp.threads import single_blas_thread
 
 STRETCH_M = 1200.0
@@ -71,36 +70,21 @@ class Rounds:
         )
 
 
-def load_rounds(source: str, seed: int) -> Rounds:
-    """The default expert from workers.human when asked (or 'auto' and available)."""
-    if source in ("auto", "human"):
-        try:
-            from workers.human.synth import default_expert_drives
-            from workers.sim import get_track
+def load_rounds(seed: int) -> Rounds:
+    """The recorded rounds of the default synthetic expert (workers.human's participants
+    driving the simulator; the steadiest one), on the `paper` track."""
+    from workers.pipeline.expert import expert_drives, track_length_m
 
-            drives = [d for d in default_expert_drives(seed=seed) if not d.practice]
-            length = float(get_track(drives[0].track).length_m)
-            return Rounds(
-                length,
-                np.concatenate([d.station_in_lap(length) for d in drives]),
-                np.concatenate([d.samples["D_m"] for d in drives]),
-                np.concatenate([d.samples["V_kmh"] for d in drives]),
-                np.concatenate([np.full(len(d), i) for i, d in enumerate(drives)]),
-                f"workers.human default expert ({drives[0].driver}, synthetic driver model, "
-                f"{len(drives)} rounds on {drives[0].track})",
-            )
-        except Exception as exc:
-            if source == "human":
-                raise
-            print(f"workers.human default expert unavailable ({exc!r}); using workers.gp.synthetic")
-    r = synthetic_rounds(PAPER_TRACK_LENGTH_M, n_rounds=8, seed=seed)
+    drives = [d for d in expert_drives(seed=seed) if not d.practice]
+    length = track_length_m(drives[0].track)
     return Rounds(
-        r.track_length_m,
-        r.s_m,
-        r.D_m,
-        r.V_kmh,
-        r.round_ids,
-        "workers.gp.synthetic generator (8 rounds, 4.7 km; workers.human not used)",
+        length,
+        np.concatenate([d.station_in_lap(length) for d in drives]),
+        np.concatenate([d.samples["D_m"] for d in drives]),
+        np.concatenate([d.samples["V_kmh"] for d in drives]),
+        np.concatenate([np.full(len(d), i) for i, d in enumerate(drives)]),
+        f"workers.human default expert ({drives[0].driver}, synthetic driver model, "
+        f"{len(drives)} rounds on {drives[0].track})",
     )
 
 
@@ -172,9 +156,10 @@ def exact_comparison(
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m workers.gp.bench", description=__doc__)
-    parser.add_argument("--source", choices=("auto", "human", "synthetic"), default="auto")
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--exact-points", type=int, default=3000)
+    parser.add_argument("--seed", type=int, default=0, help="seed of the synthetic expert")
+    parser.add_argument(
+        "--exact-points", type=int, default=3000, help="points of the exact comparison"
+    )
     parser.add_argument("--exact-vars", default="D,V", help="variables compared with exact")
     parser.add_argument(
         "--exact-threads",
@@ -186,7 +171,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--repeats", type=int, default=3, help="timings are the best of these")
     args = parser.parse_args(argv)
 
-    rounds = load_rounds(args.source, args.seed)
+    rounds = load_rounds(args.seed)
     print(f"data: {rounds.label}: {rounds.s_m.size} points, track {rounds.length_m:.0f} m")
 
     print("1. fit D and V of the default expert")

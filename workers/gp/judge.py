@@ -33,6 +33,7 @@ WINDOW_STRIDE_M = 100.0
 MATCH_TOLERANCE_M = 5.0  # a round's first sample must lie this close past the start station
 CHANNELS = ("D", "V", "steering", "torque")
 N_FOLDS = 5
+N_TREES = 100  # forest size; a few hundred windows per class need no more
 Z_95 = 1.959964
 
 
@@ -162,8 +163,14 @@ def c2st(
     cv = StratifiedGroupKFold(n_splits=folds, shuffle=True, random_state=seed)
     correct = 0
     for train, test in cv.split(x, y, groups):
+        # Group folds leave the training part unbalanced; unweighted, a forest that learns
+        # nothing predicts the training majority, the test minority, and scores below 50 %.
         clf = RandomForestClassifier(
-            n_estimators=100, min_samples_leaf=2, random_state=seed, n_jobs=1
+            n_estimators=N_TREES,
+            min_samples_leaf=2,
+            class_weight="balanced",
+            random_state=seed,
+            n_jobs=1,
         )
         clf.fit(x[train], y[train])
         correct += int(np.sum(clf.predict(x[test]) == y[test]))

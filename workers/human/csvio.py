@@ -27,6 +27,8 @@ from pathlib import Path
 
 import numpy as np
 
+from workers.errors import UserError
+
 from workers.human.drive import COLUMNS, SAMPLE_RATE_HZ, SOURCES, Drive
 from workers.sim.car import MAX_SPEED_KMH
 from workers.sim.track import HALF_ROAD_M
@@ -39,7 +41,7 @@ SPEED_TOLERANCE_KMH = 0.5
 POSITION_TOLERANCE_M = 0.5  # x, y against (s, D) on the track
 
 
-class CSVFormatError(ValueError):
+class CSVFormatError(UserError):
     """A refused file: the message names the line and the problem."""
 
 

@@ -10,6 +10,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from workers.errors import UserError
+
 
 @dataclass(frozen=True)
 class Profile:
@@ -115,7 +117,13 @@ DEFAULT_PROFILES: tuple[Profile, ...] = (
 )
 
 
+# The paper's experiment, the default of every demo session (CLI, job, first start).
+SESSION_PARTICIPANTS = len(DEFAULT_PROFILES)
+SESSION_PRACTICE_ROUNDS = 2  # familiarisation rounds first, left out of fits
+SESSION_ROUNDS = 8  # recorded rounds per participant
+
+
 def get_profiles(count: int) -> tuple[Profile, ...]:
     if not 1 <= count <= len(DEFAULT_PROFILES):
-        raise ValueError(f"participants must be between 1 and {len(DEFAULT_PROFILES)}")
+        raise UserError(f"participants must be between 1 and {len(DEFAULT_PROFILES)}")
     return DEFAULT_PROFILES[:count]

@@ -15,7 +15,12 @@ import numpy as np
 from workers.human.drive import COLUMNS, SAMPLE_RATE_HZ, Drive, DriveSource
 from workers.human.driver import SyntheticDriver
 from workers.human.plan import plan_session
-from workers.human.profiles import DEFAULT_PROFILES, Profile
+from workers.human.profiles import (
+    DEFAULT_PROFILES,
+    SESSION_PRACTICE_ROUNDS,
+    SESSION_ROUNDS,
+    Profile,
+)
 from workers.sim import DrivingEnv, get_layout, get_track
 
 Progress = Callable[[float, str], None]
@@ -27,8 +32,8 @@ def record_session(
     track: str = "paper",
     layout: str = "paper17",
     layout_seed: int | None = None,
-    practice_rounds: int = 2,
-    rounds: int = 8,
+    practice_rounds: int = SESSION_PRACTICE_ROUNDS,
+    rounds: int = SESSION_ROUNDS,
     seed: int = 0,
     progress: Callable[[float], None] | None = None,
 ) -> list[Drive]:
@@ -111,8 +116,8 @@ def synthesize(
     track: str = "paper",
     layout: str = "paper17",
     layout_seed: int | None = None,
-    practice_rounds: int = 2,
-    rounds: int = 8,
+    practice_rounds: int = SESSION_PRACTICE_ROUNDS,
+    rounds: int = SESSION_ROUNDS,
     seed: int = 0,
     progress: Progress | None = None,
 ) -> list[Drive]:

@@ -13,7 +13,13 @@ from typing import Any, Literal
 from pydantic import BaseModel, ConfigDict, Field, ValidationInfo, field_validator
 
 from workers.human.drive import DriveSource
-from workers.human.profiles import DEFAULT_PROFILES
+from workers.human.profiles import (
+    DEFAULT_PROFILES,
+    SESSION_PARTICIPANTS,
+    SESSION_PRACTICE_ROUNDS,
+    SESSION_ROUNDS,
+)
+from workers.pipeline.evaluation import EVAL_ROUNDS
 
 DEFAULT_TRACK = "paper"
 DEFAULT_LAYOUT = "paper17"
@@ -60,9 +66,9 @@ class DemosParams(PlaceParams):
     """Synthetic demonstrations: several participant profiles, then expert selection."""
 
     # Bounded by the real profiles: more would be accepted here and fail in the worker.
-    participants: int = Field(4, ge=1, le=len(DEFAULT_PROFILES))
-    rounds: int = Field(8, ge=1, le=20, description="recorded rounds per participant")
-    practice_rounds: int = Field(2, ge=0, le=5)
+    participants: int = Field(SESSION_PARTICIPANTS, ge=1, le=len(DEFAULT_PROFILES))
+    rounds: int = Field(SESSION_ROUNDS, ge=1, le=20, description="recorded rounds per participant")
+    practice_rounds: int = Field(SESSION_PRACTICE_ROUNDS, ge=0, le=5)
     seed: int = Field(0, ge=0, le=2**31 - 1)
     prefix: str = Field("synthetic", min_length=1, max_length=40, pattern=r"^[A-Za-z0-9_.-]+$")
 
@@ -99,6 +105,11 @@ class GPFitParams(PlaceParams):
     source: DriveSource | None = None
     name: str | None = Field(None, max_length=128)
     include_practice: bool = False
+    people_only: bool = Field(
+        False,
+        description="person drives only: without a driver, the steadiest person of the place "
+        "becomes its expert (the demos job's selection, among people) and is fitted",
+    )
 
 
 class TrainParams(JobParams):
@@ -110,7 +121,7 @@ class TrainParams(JobParams):
 class EvaluateParams(JobParams):
     run_id: int = Field(ge=1)
     checkpoint_step: int | None = Field(None, ge=0, description="default: the latest")
-    rounds: int = Field(7, ge=1, le=50)
+    rounds: int = Field(EVAL_ROUNDS, ge=1, le=50)
     mode: Literal["deterministic", "stochastic"] = "deterministic"
     track: str | None = Field(None, max_length=64, description="default: the run's track")
     layout: str | None = Field(None, max_length=64, description="default: the run's layout")
@@ -146,6 +157,9 @@ class RunConfig(JobParams):
     reward_mode: Literal["deterministic", "stochastic"] = "stochastic"
     policy: Literal["mdn", "gaussian"] = "mdn"
     checkpoint_every_updates: int = Field(5, ge=1, le=100_000)
+    keep_checkpoints: int = Field(
+        3, ge=1, le=10_000, description="newest checkpoints kept (and the best evaluated one)"
+    )
     overrides: dict[str, Any] = Field(default_factory=dict)
 
     @field_validator("track")

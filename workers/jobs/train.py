@@ -20,7 +20,9 @@ from workers.rl.callbacks import Callback
 
 KIND = "train"
 Params = TrainParams
-KEEP_CHECKPOINTS = 3  # step-stamped copies kept besides last.pt (each is tens of MB)
+# Step-stamped copies kept besides last.pt (each is tens of MB), for a run whose config
+# predates the option; the best evaluated one is kept besides (`db.checkpoints`).
+KEEP_CHECKPOINTS: int = RunConfig.model_fields["keep_checkpoints"].default
 
 
 def run_dir(artifact_dir: Path, run_id: int) -> Path:
@@ -75,9 +77,10 @@ class _JobCallback(Callback):
 def register_checkpoint(ctx: Any, run_id: int, out: Path, last: Path, step: int) -> None:
     """A step-stamped copy of `last`, as a Checkpoint row; older copies beyond the newest
     KEEP_CHECKPOINTS are deleted (file and row)."""
-    from sqlalchemy import delete, select
+    from sqlalchemy import select
 
-    from db.models import Checkpoint
+    from db import checkpoints
+    from db.models import Checkpoint, Run
 
     keep = out / "checkpoints" / f"step-{step:010d}.pt"
     shutil.copyfile(last, keep)
@@ -89,16 +92,10 @@ def register_checkpoint(ctx: Any, run_id: int, out: Path, last: Path, step: int)
         if known is None:
             s.add(Checkpoint(run_id=run_id, step=step, path=rel,
                              size_bytes=keep.stat().st_size, sha256=_sha256(keep)))  # fmt: skip
-        old = s.scalars(
-            select(Checkpoint)
-            .where(Checkpoint.run_id == run_id)
-            .order_by(Checkpoint.step.desc())
-            .offset(KEEP_CHECKPOINTS)
-        ).all()
-        for ck in old:
-            (ctx.artifact_dir / ck.path).unlink(missing_ok=True)
-        if old:
-            s.execute(delete(Checkpoint).where(Checkpoint.id.in_([c.id for c in old])))
+        # The run's own count (a training option), and the best evaluated one besides.
+        run_row = s.get(Run, run_id)
+        keep_n = (run_row.config if run_row else {}).get("keep_checkpoints", KEEP_CHECKPOINTS)
+        checkpoints.prune(s, run_id, int(keep_n), ctx.artifact_dir)
     ctx.log(f"checkpoint at step {step}")
 
 

@@ -43,6 +43,10 @@ class EvalResult:
     agent_gp: DriverGP | None = field(default=None, repr=False)
     comparison: SimilarityResult | None = field(default=None, repr=False)
     band: dict[str, Any] = field(default_factory=dict, repr=False)  # the human band used
+    # Filled by evaluate_checkpoint(..., scorecard=True) (workers.pipeline.scorecard): the
+    # headline row's measures, flat, and every ranked row (agent and reference drivers).
+    scorecard_flat: dict[str, Any] | None = field(default=None, repr=False)
+    scorecard: list[dict[str, Any]] | None = field(default=None, repr=False)
 
     @property
     def gp_comparison(self) -> dict[str, float] | None:
@@ -69,6 +73,9 @@ class EvalResult:
         }
         if self.comparison is not None:
             out["gp_comparison"] = self.gp_comparison
+        if self.scorecard is not None:
+            out.update(self.scorecard_flat or {})
+            out["scorecard"] = self.scorecard
         return out
 
 
@@ -200,9 +207,16 @@ def evaluate_checkpoint(
     layout: str | None = None,
     layout_seed: int | None = None,
     fit_gp: bool = True,
+    scorecard: bool = False,
+    cache_dir: str | Path | None = None,
+    progress: Any = None,
 ) -> CheckpointEvaluation:
     """Load a checkpoint and drive it `rounds` rounds on its track (another layout may be
-    named), measured against the human band it carries."""
+    named), measured against the human band it carries.
+
+    `scorecard`: also drive the other mode and rank both among the reference drivers
+    (`workers.pipeline.scorecard`; the references are driven once per track, layout and
+    expert seed and cached under `cache_dir`, minutes the first time)."""
     from workers.rl.checkpoint import load_policy
 
     if rounds < 1:
@@ -224,4 +238,14 @@ def evaluate_checkpoint(
     layout_seed = layout_seed if layout_seed is not None else config.layout_seed
     env = evaluation_env(config.track, layout, layout_seed, rounds)
     result = evaluate_policy(policy, env, band, rounds, mode, seed, fit_gp)
+    if scorecard:
+        from workers.pipeline.scorecard import evaluation_scorecard
+
+        other = "stochastic" if mode == "deterministic" else "deterministic"
+        second = evaluate_policy(policy, env, band, rounds, other, seed, fit_gp=False)
+        result.scorecard_flat, result.scorecard = evaluation_scorecard(
+            [(f"agent ({mode})", result), (f"agent ({other})", second)],
+            config.track, layout, layout_seed, expert_seed=config.expert_seed,
+            rounds=EVAL_ROUNDS, cache_dir=cache_dir, progress=progress,
+        )  # fmt: skip
     return CheckpointEvaluation(result, config, config.track, layout, layout_seed, mode, rounds)

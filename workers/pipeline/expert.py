@@ -43,6 +43,13 @@ def road_heading_fn(track: Any) -> Any:
     return road_heading
 
 
+def track_length_m(track: str) -> float:
+    """The lap length of a track (m): what a DriverGP of drives on it is fitted over."""
+    import workers.sim as sim
+
+    return float(sim.get_track(track).length_m)
+
+
 def expert_drives(
     track: str = "paper", layout: str = "paper17", layout_seed: int | None = None, seed: int = 0
 ) -> list[Drive]:

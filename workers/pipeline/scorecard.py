@@ -34,7 +34,7 @@ import numpy as np
 
 from workers.pipeline.references import DriverRun, ReferenceSet, static_runs
 
-CACHE_VERSION = 1
+CACHE_VERSION = 2
 ROW_KEYS = (
     "driver", "kind", "rounds_completed", "collisions", "D_in_band_hetero",
     "V_in_band_hetero", "D_in_band_paper", "V_in_band_paper", "speed_bias_kmh", "D_mae_m",
@@ -59,6 +59,14 @@ class ScorecardContext:
     judge_reference: DriverRun
     reference_rows: list[dict[str, Any]]
     track_length_m: float
+    reference_runs: list[DriverRun] | None = None  # kept so the rows can be scored again
+
+    def rescore(self) -> list[dict[str, Any]]:
+        """Score the reference runs again (after a change of the measures), no driving."""
+        if not self.reference_runs:
+            raise ValueError("this context holds no reference runs; rebuild the cache")
+        self.reference_rows = [score_run(r, self) for r in self.reference_runs]
+        return self.reference_rows
 
 
 def _num(x: Any) -> Any:
@@ -167,6 +175,13 @@ def reference_context(
         with np.load(target / "runs.npz") as z:
             arrays = {k: z[k] for k in z.files}
         meta = json.loads((target / "rows.json").read_text())
+        runs = [
+            DriverRun.from_arrays(arrays, f"ref{i}_", r["driver"], r["kind"])
+            for i, r in enumerate(meta["rows"])
+            if f"ref{i}_D" in arrays
+        ]
+        for run, r in zip(runs, meta["rows"], strict=False):
+            run.collisions, run.rounds_completed = r["collisions"], r["rounds_completed"]
         return ScorecardContext(
             hetero=DriverGP.from_bytes((target / "hetero.gp").read_bytes()),
             paper=DriverGP.from_bytes((target / "paper.gp").read_bytes()),
@@ -176,6 +191,7 @@ def reference_context(
             ),
             reference_rows=meta["rows"],
             track_length_m=float(meta["track_length_m"]),
+            reference_runs=runs,
         )
     from workers.pipeline.references import build_references
 
@@ -188,12 +204,14 @@ def reference_context(
     paper = DriverGP(length, noise="homoscedastic").fit(refs.expert_drives)
     ctx = ScorecardContext(hetero, paper, refs.expert_fit, refs.judge_reference, [], length)
     drivers = refs.drivers + static_runs(hetero, rounds)
+    ctx.reference_runs = drivers
     ctx.reference_rows = [score_run(r, ctx) for r in drivers]
+    stored = {k: v for i, r in enumerate(drivers) for k, v in r.arrays(f"ref{i}_").items()}
     target.mkdir(parents=True, exist_ok=True)
     (target / "hetero.gp").write_bytes(hetero.to_bytes())
     (target / "paper.gp").write_bytes(paper.to_bytes())
     np.savez_compressed(target / "runs.npz", **refs.expert_fit.arrays("fit_"),
-                        **refs.judge_reference.arrays("judge_"))  # fmt: skip
+                        **refs.judge_reference.arrays("judge_"), **stored)  # fmt: skip
     tmp = target / "rows.json.tmp"
     tmp.write_text(json.dumps({"expert": refs.expert_fit.driver, "track_length_m": length,
                                "rows": ctx.reference_rows}, indent=1))  # fmt: skip
@@ -259,3 +277,38 @@ def scorecard_png(rows: list[dict[str, Any]], path: str | Path, title: str = "")
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return Path(path)
+
+
+# ------------------------------------------------------------------- evaluation hook
+FLAT_KEYS = ("D_in_band_hetero", "V_in_band_hetero", "D_var_ratio_median",
+             "V_var_ratio_median", "c2st_accuracy")  # fmt: skip
+
+
+def evaluation_scorecard(
+    evaluations: list[tuple[str, Any]],
+    track: str,
+    layout: str,
+    layout_seed: int | None,
+    expert_seed: int = 0,
+    rounds: int = 7,
+    cache_dir: str | Path | None = None,
+    progress: Any = None,
+) -> tuple[dict[str, Any], list[dict[str, Any]]]:
+    """Score evaluated agents among the reference drivers.
+
+    `evaluations`: (driver name, EvalResult of `workers.pipeline.evaluation`) pairs; the
+    first is the headline one, whose row's FLAT_KEYS are returned flat (plus `scorecard`,
+    the ranked rows, in the returned list). The reference drivers drive the same track and
+    layout, `rounds` rounds each, cached per (track, layout, expert seed, rounds).
+    """
+    from workers.pipeline.references import run_from_trace
+
+    ctx = reference_context(track, layout, layout_seed, expert_seed, rounds, cache_dir,
+                            progress)  # fmt: skip
+    runs = [
+        run_from_trace(r.trace, r.attempt, name, r.collisions, r.rounds_completed)
+        for name, r in evaluations
+    ]
+    rows = scorecard(runs, ctx)
+    head = next(r for r in rows if r["driver"] == runs[0].driver)
+    return {k: head.get(k) for k in FLAT_KEYS}, rows

@@ -61,8 +61,11 @@ def load_policy(path: str | Path) -> tuple[MDNActorCritic, TrainConfig, dict[str
     """The policy of a checkpoint, in eval mode, with its config and the raw state."""
     state = load_checkpoint(path)
     config = TrainConfig.from_dict(state["config"])
-    policy = policy_from_config(config)
-    policy.load_state_dict(state["model"])
+    # Built without initialising the weights (the orthogonal init of 600-wide layers costs
+    # seconds), then given the checkpoint's tensors.
+    with torch.device("meta"):
+        policy = policy_from_config(config)
+    policy.load_state_dict(state["model"], assign=True)
     policy.eval()
     return policy, config, state
 

@@ -46,6 +46,25 @@ def drive(
     `env` is a one-car BatchedDrivingEnv with max_rounds >= rounds and autoreset disabled.
     Returns the per-step trace, the attempt index of each step, end reasons, rounds done.
     """
+    threads = torch.get_num_threads()
+    # One car's forward pass is tiny: more threads gain nothing and, on shared cores, cost
+    # far more in synchronisation than the pass itself.
+    torch.set_num_threads(1)
+    try:
+        return _drive(policy, env, rounds, mode, seed, max_attempts, start)
+    finally:
+        torch.set_num_threads(threads)
+
+
+def _drive(
+    policy: MDNActorCritic,
+    env: Any,
+    rounds: int,
+    mode: Mode,
+    seed: int,
+    max_attempts: int | None,
+    start: dict[str, float] | None,
+) -> tuple[dict[str, np.ndarray], np.ndarray, dict[str, int], int]:
     gen = torch.Generator().manual_seed(seed)
     attempts = max_attempts or rounds
     trace: dict[str, list[np.ndarray]] = {k: [] for k in TRACE_KEYS}

@@ -13,6 +13,7 @@ from functools import cache
 
 import numpy as np
 
+from workers.errors import UserError
 from workers.sim.track import LEFT_LANE_CENTER_M, RIGHT_LANE_CENTER_M, Track
 
 BARRICADE_LENGTH_M = 1.0  # along the road
@@ -168,7 +169,7 @@ def _build_layout(name: str, track_name: str, seed: int | None) -> Layout:
 def get_layout(name: str, track: Track | str, seed: int | None = None) -> Layout:
     """The named layout on a track; generators use `seed` (default 0)."""
     if name not in _GENERATORS:
-        raise ValueError(f"unknown layout {name!r}; choose one of: {', '.join(LAYOUTS)}")
+        raise UserError(f"unknown layout {name!r}; choose one of: {', '.join(LAYOUTS)}")
     track_name = track if isinstance(track, str) else track.name
     if name not in SEEDED_LAYOUTS:
         seed = None

@@ -14,7 +14,7 @@ from workers.sim.tracks import get_track
 
 def render_png(
     path: str | Path,
-    track: str,
+    track: str = "paper",
     layout: str = "paper17",
     layout_seed: int | None = None,
     drives: Sequence[tuple[str, np.ndarray, np.ndarray]] = (),

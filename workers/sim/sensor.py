@@ -32,6 +32,9 @@ NUM_RAYS = 288
 RAY_STEP_DEG = 360.0 / NUM_RAYS  # 1.25°
 RANGE_M = 300.0
 RAY_OFFSETS_RAD = np.deg2rad(np.arange(NUM_RAYS) * RAY_STEP_DEG)  # 0 = straight ahead, CCW
+# Two edge primitives share their end point at a piece joint, and rounding can put a hit
+# there a hair outside both: each primitive reaches this far past its ends (m).
+JOINT_TOL_M = 1e-6
 
 # Segment table columns: x0, y0, x1, y1, bound cx, bound cy, bound r
 # Arc table columns: cx, cy, r, angle at start, sweep, sign, bound cx, bound cy, bound r
@@ -97,8 +100,12 @@ def cast_rays(
     sin_off: np.ndarray,
     range_m: float,
     out: np.ndarray,
+    joint_tol: float = JOINT_TOL_M,
 ) -> None:
-    """Distances (m, capped at range_m) along each ray from (x, y) into `out`."""
+    """Distances (m, capped at range_m) along each ray from (x, y) into `out`.
+
+    A primitive counts a hit up to `joint_tol` metres past its ends, so that a ray through
+    a joint of two pieces is not lost to rounding on both sides."""
     n_rays = cos_off.shape[0]
     for k in range(n_rays):
         out[k] = range_m
@@ -111,6 +118,7 @@ def cast_rays(
             continue
         ax, ay = seg[0] - x, seg[1] - y
         ex, ey = seg[2] - seg[0], seg[3] - seg[1]
+        w_tol = joint_tol / max(2.0 * seg[6], 1e-12)  # as a fraction of the length
         for k in range(n_rays):
             ux = ch * cos_off[k] - sh * sin_off[k]
             uy = sh * cos_off[k] + ch * sin_off[k]
@@ -121,7 +129,7 @@ def cast_rays(
             if t < 0.0 or t >= out[k]:
                 continue
             w = (ax * uy - ay * ux) / denom
-            if 0.0 <= w <= 1.0:
+            if -w_tol <= w <= 1.0 + w_tol:
                 out[k] = t
     # Arcs: curved road edges, intersected as circles and kept within the arc's span.
     two_pi = 2.0 * np.pi
@@ -133,6 +141,7 @@ def cast_rays(
         cx, cy, r, a0, sweep, sign = arc[0], arc[1], arc[2], arc[3], arc[4], arc[5]
         px, py = x - cx, y - cy
         c = px * px + py * py - r * r
+        a_tol = joint_tol / r  # as an angle
         for k in range(n_rays):
             ux = ch * cos_off[k] - sh * sin_off[k]
             uy = sh * cos_off[k] + ch * sin_off[k]
@@ -146,7 +155,7 @@ def cast_rays(
                     continue
                 qx, qy = px + t * ux, py + t * uy
                 phi = (sign * (np.arctan2(qy, qx) - a0)) % two_pi
-                if phi <= sweep:
+                if phi <= sweep + a_tol or phi >= two_pi - a_tol:
                     out[k] = t
                     break
 

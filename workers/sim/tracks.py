@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from functools import cache
 
+from workers.errors import UserError
 from workers.sim.track import Arc, Piece, Straight, Track
 
 _TRACK_PIECES: dict[str, tuple[str, list[Piece]]] = {
@@ -53,6 +54,6 @@ TRACKS: tuple[str, ...] = tuple(_TRACK_PIECES)
 def get_track(name: str) -> Track:
     """The named track; an unknown name raises ValueError listing the valid ones."""
     if name not in _TRACK_PIECES:
-        raise ValueError(f"unknown track {name!r}; choose one of: {', '.join(TRACKS)}")
+        raise UserError(f"unknown track {name!r}; choose one of: {', '.join(TRACKS)}")
     description, pieces = _TRACK_PIECES[name]
     return Track(name, pieces, description)

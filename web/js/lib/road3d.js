@@ -26,6 +26,7 @@ const CHASE_BACK_M = 11.0;
 const CHASE_UP_M = 4.2;
 const CHASE_AHEAD_M = 12.0;
 const TOP_UP_M = 70.0;
+const CHUNK_SEGMENTS = 50; // road pieces of 100 m at the 2 m export step
 
 const COLORS = {
   sky: 0xbfd8ee,
@@ -61,13 +62,13 @@ function normals(points, closed) {
 
 // A flat band of half-width `half` along `points` at height z; `keep(i)` says whether the
 // segment from point i to i+1 is drawn (dashes).
-function ribbon(points, half, closed, z, keep = () => true) {
+function ribbon(points, half, closed, z, keep = () => true, from = 0, to = Infinity) {
   const nrm = normals(points, closed);
   const n = points.length;
-  const segs = closed ? n : n - 1;
+  const segs = Math.min(closed ? n : n - 1, to);
   const pos = [];
   const idx = [];
-  for (let i = 0; i < segs; i++) {
+  for (let i = from; i < segs; i++) {
     if (!keep(i)) continue;
     const j = (i + 1) % n;
     const base = pos.length / 3;
@@ -86,16 +87,17 @@ function ribbon(points, half, closed, z, keep = () => true) {
 }
 
 // The road surface between the two edges, as one triangle strip.
-function roadSurface(left, right, closed, z) {
+function roadSurface(left, right, closed, z, from = 0, to = Infinity) {
   const n = Math.min(left.length, right.length);
-  const segs = closed ? n : n - 1;
+  const segs = Math.min(closed ? n : n - 1, to);
   const pos = [];
-  for (let i = 0; i < n; i++) pos.push(left[i][0], left[i][1], z, right[i][0], right[i][1], z);
   const idx = [];
-  for (let i = 0; i < segs; i++) {
-    const a = 2 * i;
-    const b = 2 * ((i + 1) % n);
-    idx.push(a, a + 1, b, a + 1, b + 1, b);
+  for (let i = from; i < segs; i++) {
+    const j = (i + 1) % n;
+    const a = pos.length / 3;
+    pos.push(left[i][0], left[i][1], z, right[i][0], right[i][1], z);
+    pos.push(left[j][0], left[j][1], z, right[j][0], right[j][1], z);
+    idx.push(a, a + 1, a + 2, a + 1, a + 3, a + 2);
   }
   const g = new THREE.BufferGeometry();
   g.setAttribute("position", new THREE.Float32BufferAttribute(pos, 3));
@@ -167,7 +169,7 @@ export function createRoad3D(canvas, geometry, options = {}) {
   const scene = new THREE.Scene();
   scene.background = new THREE.Color(COLORS.sky);
   scene.fog = new THREE.Fog(COLORS.sky, 250, 900);
-  const camera = new THREE.PerspectiveCamera(62, 1, 0.3, 1500);
+  const camera = new THREE.PerspectiveCamera(62, 1, 0.3, 900);
   camera.up.set(0, 0, 1);
   scene.add(new THREE.HemisphereLight(0xffffff, 0x556644, 2.2));
   const sun = new THREE.DirectionalLight(0xffffff, 1.6);
@@ -194,7 +196,14 @@ export function createRoad3D(canvas, geometry, options = {}) {
   scene.add(ground);
 
   const roadMat = new THREE.MeshLambertMaterial({ color: COLORS.road, side: THREE.DoubleSide });
-  scene.add(new THREE.Mesh(roadSurface(geometry.left_edge, geometry.right_edge, closed, 0), roadMat));
+  // The road in pieces of CHUNK_SEGMENTS, so that three.js culls what the camera cannot see.
+  const chunked = (make, material) => {
+    for (let from = 0; from < center.length; from += CHUNK_SEGMENTS) {
+      const g = make(from, from + CHUNK_SEGMENTS);
+      if (g.index && g.index.count) scene.add(new THREE.Mesh(g, material));
+    }
+  };
+  chunked((a, b) => roadSurface(geometry.left_edge, geometry.right_edge, closed, 0, a, b), roadMat);
   const lineMat = new THREE.MeshBasicMaterial({ color: COLORS.line, side: THREE.DoubleSide });
   // Edge lines sit just inside the edges; the normals point left of travel.
   const inset = (pts, sign) => {
@@ -204,18 +213,15 @@ export function createRoad3D(canvas, geometry, options = {}) {
       y + sign * nrm[i][1] * EDGE_LINE_HALF_M * 1.5,
     ]);
   };
-  scene.add(new THREE.Mesh(ribbon(inset(geometry.left_edge, -1), EDGE_LINE_HALF_M, closed, 0.02), lineMat));
-  scene.add(new THREE.Mesh(ribbon(inset(geometry.right_edge, 1), EDGE_LINE_HALF_M, closed, 0.02), lineMat));
+  const leftLine = inset(geometry.left_edge, -1);
+  const rightLine = inset(geometry.right_edge, 1);
+  chunked((a, b) => ribbon(leftLine, EDGE_LINE_HALF_M, closed, 0.02, undefined, a, b), lineMat);
+  chunked((a, b) => ribbon(rightLine, EDGE_LINE_HALF_M, closed, 0.02, undefined, a, b), lineMat);
   const stepM = geometry.step_m || 2.0;
   const dashSamples = Math.max(1, Math.round(DASH_M / stepM));
-  scene.add(
-    new THREE.Mesh(
-      ribbon(geometry.lane_divider || center, DIVIDER_HALF_M, closed, 0.02, (i) =>
-        Math.floor(i / dashSamples) % 2 === 0,
-      ),
-      lineMat,
-    ),
-  );
+  const dashed = (i) => Math.floor(i / dashSamples) % 2 === 0;
+  const divider = geometry.lane_divider || center;
+  chunked((a, b) => ribbon(divider, DIVIDER_HALF_M, closed, 0.02, dashed, a, b), lineMat);
   const barricadeMat = new THREE.MeshLambertMaterial({ color: COLORS.barricade });
   for (const o of geometry.obstacles || []) scene.add(barricade(o.polygon, barricadeMat));
 

@@ -1,6 +1,8 @@
-"""Synthetic D(s), V(s) rounds that look like one driver's laps, for tests and the benchmark.
+"""Synthetic D(s), V(s) rounds that look like one driver's laps, for the GP tests.
 
-Stand-in for `workers.human` while that package has no default expert: lane keeping at
+Arrays with known structure, made without the simulator (the GP tests stay fast and
+independent of `workers.human`, which drives synthetic participants in the simulator):
+lane keeping at
 D ≈ +3 m, lane changes to D ≈ -3 m around right-lane obstacles with round-to-round timing
 jitter, speed from a curvature-like profile (60-100 km/h), 10 Hz sampling. Data made here is
 always synthetic; callers label it so.

@@ -1,0 +1,344 @@
+"""Voting benchmark on loopback: `drivelab bench voting` (`python -m backend.studies.bench`).
+
+Starts `drivelab serve` (no workers, no seed) on a temporary database holding one open study,
+then N concurrent anonymous voters (asyncio + httpx, one cookie jar each) run the voting
+page's loop for a bounded time: next item, its clip, the vote. A voter who has judged every
+clip makes way for a new one. Afterwards the votes in the database are counted: every
+acknowledged vote (a 200 that said `stored`) must be there.
+
+The study's clips are random bytes of a real clip's size (`--clip-bytes`): voting never reads
+a clip's content, and building hundreds of real clips would need hundreds of drives. Every
+voter comes from 127.0.0.1, so the per-address limits are off; the per-voter limit is off
+too unless `--voter-limit` is given (then it measures the limit, not the server).
+
+The last line printed is one JSON object (voters, votes_acknowledged, votes_stored,
+votes_per_s, p99_ms, ...), written to --out as well when given.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import base64
+import hashlib
+import http.cookiejar
+import json
+import os
+import random
+import secrets
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+import urllib.request
+from pathlib import Path
+from typing import Any
+
+REPO = Path(__file__).resolve().parents[2]
+START_TIMEOUT_S = 120.0
+REAL_CLIP_BYTES = 52_224  # a 20 s clip of the paper track (payload_bytes of a built study)
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def make_study(db_url: str, items: int, clip_bytes: int) -> str:
+    """One open single-mode study of `items` clips (half marked human); returns its slug."""
+    from backend.studies import crud
+    from db import open_database
+    from db.studies import StudyClip, StudyItem
+
+    db = open_database(db_url)
+    try:
+        with db.write() as s:
+            study = crud.create_study(
+                s,
+                {"name": "voting benchmark", "mode": "single", "n_clips": items},
+            )
+            study.build_status = "ready"
+            study.status = "open"
+            for k in range(items):
+                raw = base64.b64encode(os.urandom(clip_bytes))[:clip_bytes]
+                truth = "synthetic" if k % 2 else "agent"
+                clip = StudyClip(
+                    study_id=study.id,
+                    public_id=secrets.token_urlsafe(12),
+                    truth=truth,
+                    agent="bench",
+                    stretch=k % 8,
+                    payload=raw,
+                    etag=hashlib.sha256(raw).hexdigest()[:32],
+                )
+                s.add(clip)
+                s.flush()
+                s.add(
+                    StudyItem(
+                        study_id=study.id,
+                        public_id=secrets.token_urlsafe(12),
+                        clip_a_id=clip.id,
+                        truth=truth,
+                        agent="bench",
+                        stretch=k % 8,
+                    )
+                )
+            study.config = {"human_truths": ["synthetic"]}
+            slug = study.slug
+    finally:
+        db.dispose()
+    return slug
+
+
+def start_server(home: Path, port: int, api_processes: int, env_extra: dict[str, str]) -> Any:
+    env = {
+        **os.environ,
+        "DRIVELAB_HOME": str(home),
+        "DRIVELAB_ADMIN_TOKEN": secrets.token_urlsafe(24),
+        "PYTHONUNBUFFERED": "1",
+        **env_extra,
+    }
+    env.pop("DRIVELAB_DB_URL", None)
+    args = [
+        sys.executable, "-m", "workers.cli.main", "serve", "--host", "127.0.0.1",
+        "--port", str(port), "--workers", "0", "--api-processes", str(api_processes),
+        "--no-seed", "--scene-port", "0", "--db", f"sqlite:///{home / 'drivelab.db'}",
+    ]  # fmt: skip
+    log = (home / "serve.log").open("wb")
+    proc = subprocess.Popen(args, cwd=REPO, env=env, stdout=log, stderr=subprocess.STDOUT)
+    deadline = time.monotonic() + START_TIMEOUT_S
+    while time.monotonic() < deadline:
+        if proc.poll() is not None:
+            raise RuntimeError((home / "serve.log").read_text(errors="replace"))
+        try:
+            with urllib.request.urlopen(f"http://127.0.0.1:{port}/api/health", timeout=2):
+                return proc
+        except OSError:
+            time.sleep(0.2)
+    proc.kill()
+    raise RuntimeError(f"drivelab serve did not answer in {START_TIMEOUT_S} s")
+
+
+def percentile(values: list[float], q: float) -> float | None:
+    if not values:
+        return None
+    v = sorted(values)
+    return v[min(len(v) - 1, round(q / 100 * (len(v) - 1)))]
+
+
+def tree_cpu_s(root: int) -> float:
+    """User + system CPU seconds of a process and its children (Linux /proc)."""
+    tick = os.sysconf("SC_CLK_TCK")
+    stats: dict[int, tuple[int, float]] = {}
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            fields = (entry / "stat").read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        stats[int(entry.name)] = (int(fields[1]), (int(fields[11]) + int(fields[12])) / tick)
+    keep, total = {root}, 0.0
+    changed = True
+    while changed:
+        changed = False
+        for pid, (ppid, _) in stats.items():
+            if ppid in keep and pid not in keep:
+                keep.add(pid)
+                changed = True
+    for pid in keep:
+        total += stats.get(pid, (0, 0.0))[1]
+    return total
+
+
+async def run_voters(base: str, voters: int, seconds: float, think_s: float) -> dict[str, Any]:
+    import httpx
+
+    deadline = time.monotonic() + seconds
+    lat: dict[str, list[float]] = {"vote": [], "next": [], "clip": []}
+    acks = 0
+    repeats = 0
+    refused: dict[int, int] = {}
+    errors = 0
+    voter_count = 0
+
+    rng = random.Random(0)
+
+    # One client for all voters (one TLS-free pool; making 200 clients costs seconds of
+    # CPU), which keeps no cookies: each voter sends its own, as a browser would.
+    jar = http.cookiejar.CookieJar(http.cookiejar.DefaultCookiePolicy(allowed_domains=[]))
+    client = httpx.AsyncClient(
+        base_url=base,
+        timeout=30.0,
+        cookies=httpx.Cookies(jar),
+        limits=httpx.Limits(max_connections=voters * 2, max_keepalive_connections=voters * 2),
+    )
+
+    async def one_voter() -> None:
+        nonlocal acks, repeats, errors, voter_count
+        # Voters arrive spread over the first think time, not all in one instant.
+        await asyncio.sleep(rng.uniform(0, think_s))
+        while time.monotonic() < deadline:
+            voter_count += 1
+            try:
+                r = await client.post("/api/start", json={})
+                if r.status_code != 200:
+                    refused[r.status_code] = refused.get(r.status_code, 0) + 1
+                    await asyncio.sleep(0.5)
+                    continue
+                cookie = {"Cookie": f"drivelab_voter={r.cookies['drivelab_voter']}"}
+                while time.monotonic() < deadline:
+                    t0 = time.perf_counter()
+                    r = await client.get("/api/next", headers=cookie)
+                    lat["next"].append(time.perf_counter() - t0)
+                    nxt = r.json()
+                    if not nxt["item"]:
+                        break
+                    t0 = time.perf_counter()
+                    r = await client.get(f"/api/clips/{nxt['clips'][0]}", headers=cookie)
+                    lat["clip"].append(time.perf_counter() - t0)
+                    if think_s:
+                        # Watching the clip: a person takes this long (randomised).
+                        await asyncio.sleep(think_s * rng.uniform(0.5, 1.5))
+                    t0 = time.perf_counter()
+                    r = await client.post(
+                        "/api/votes", json={"item": nxt["item"], "answer": "person"}, headers=cookie
+                    )
+                    lat["vote"].append(time.perf_counter() - t0)
+                    if r.status_code == 200:
+                        if r.json()["stored"]:
+                            acks += 1
+                        else:
+                            repeats += 1
+                    else:
+                        refused[r.status_code] = refused.get(r.status_code, 0) + 1
+                        retry = float(r.headers.get("retry-after", "1"))
+                        await asyncio.sleep(min(retry, max(0.0, deadline - time.monotonic())))
+            except httpx.HTTPError:
+                errors += 1
+
+    started = time.monotonic()
+    try:
+        await asyncio.gather(*(one_voter() for _ in range(voters)))
+    finally:
+        await client.aclose()
+    wall = time.monotonic() - started
+    ms = {k: [x * 1000 for x in v] for k, v in lat.items()}
+    return {
+        "wall_s": round(wall, 2),
+        "acks": acks,
+        "repeats": repeats,
+        "refused": {str(k): v for k, v in sorted(refused.items())},
+        "errors": errors,
+        "voter_sessions": voter_count,
+        "latency_ms": {
+            k: {
+                "p50": _r(percentile(v, 50)),
+                "p99": _r(percentile(v, 99)),
+                "max": _r(max(v) if v else None),
+            }
+            for k, v in ms.items()
+        },
+    }
+
+
+def _r(x: float | None) -> float | None:
+    return None if x is None else round(x, 1)
+
+
+def count_votes(db_url: str) -> int:
+    from sqlalchemy import func, select
+
+    from db import open_database
+    from db.studies import StudyVote
+
+    db = open_database(db_url)
+    try:
+        with db.read() as s:
+            return int(s.scalar(select(func.count()).select_from(StudyVote)) or 0)
+    finally:
+        db.dispose()
+
+
+def main(argv: list[str] | None = None) -> dict[str, Any]:
+    p = argparse.ArgumentParser(prog="drivelab bench voting", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)  # fmt: skip
+    p.add_argument("--voters", type=int, default=200, help="concurrent voters (default 200)")
+    p.add_argument("--seconds", type=float, default=60.0, help="voting time (default 60)")
+    p.add_argument("--items", type=int, default=400, help="clips in the study (default 400)")
+    p.add_argument("--clip-bytes", type=int, default=REAL_CLIP_BYTES, help="bytes per clip")
+    p.add_argument("--api-processes", type=int, default=None, help="default: serve's default")
+    p.add_argument(
+        "--think-s",
+        type=float,
+        default=0.0,
+        help="seconds a voter watches before voting, ±50 %% (default 0: as fast as possible)",
+    )
+    p.add_argument(
+        "--voter-limit", type=float, default=0.0, help="votes per voter per minute (0: off)"
+    )
+    p.add_argument("--out", type=Path, default=None, help="also write the JSON report here")
+    args = p.parse_args(argv)
+    if not (1 <= args.voters <= 2000 and 1 <= args.seconds <= 600 and 2 <= args.items <= 5000):
+        p.error("--voters 1..2000, --seconds 1..600, --items 2..5000")
+    from workers.cli.serve import DEFAULT_API_PROCESSES
+
+    processes = args.api_processes or DEFAULT_API_PROCESSES
+    with tempfile.TemporaryDirectory(prefix="drivelab-voting-") as tmp:
+        home = Path(tmp)
+        db_url = f"sqlite:///{home / 'drivelab.db'}"
+        slug = make_study(db_url, args.items, args.clip_bytes)
+        port = free_port()
+        env = {
+            "DRIVELAB_VOTE_PER_ADDRESS_PER_MIN": "0",
+            "DRIVELAB_VOTERS_PER_ADDRESS_PER_MIN": "0",
+            "DRIVELAB_VOTE_PER_VOTER_PER_MIN": str(args.voter_limit),
+        }
+        proc = start_server(home, port, processes, env)
+        try:
+            print(f"voting: {args.voters} voters for {args.seconds:g} s on :{port}",
+                  file=sys.stderr)  # fmt: skip
+            cpu0 = tree_cpu_s(proc.pid)
+            run = asyncio.run(
+                run_voters(
+                    f"http://127.0.0.1:{port}/vote/{slug}", args.voters, args.seconds, args.think_s
+                )
+            )
+            server_cpu_s = tree_cpu_s(proc.pid) - cpu0
+        finally:
+            proc.terminate()
+            try:
+                proc.wait(timeout=30)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+        stored = count_votes(db_url)
+    report = {
+        "voters": args.voters,
+        "seconds": args.seconds,
+        "items": args.items,
+        "clip_bytes": args.clip_bytes,
+        "api_processes": processes,
+        "voter_limit_per_min": args.voter_limit,
+        "votes_acknowledged": run["acks"],
+        "votes_stored": stored,
+        "nothing_lost": stored >= run["acks"],
+        "votes_per_s": round(run["acks"] / run["wall_s"], 1) if run["wall_s"] else None,
+        "p99_ms": run["latency_ms"]["vote"]["p99"],
+        "think_s": args.think_s,
+        # Machine-independent-ish: the server's CPU per voting round (next + clip + vote).
+        "server_cpu_ms_per_vote": round(1000 * server_cpu_s / max(1, run["acks"]), 2),
+        **run,
+        "load_average": [round(x, 2) for x in os.getloadavg()],
+        "cpus": os.cpu_count(),
+    }
+    line = json.dumps(report)
+    if args.out:
+        args.out.write_text(line + "\n")
+    print(line)
+    return report
+
+
+if __name__ == "__main__":
+    main()
