@@ -384,10 +384,16 @@ def main(argv: list[str] | None = None) -> int:
         action="store_true",
         help="skip the baseline: the same server and load with the response cache off",
     )
+    p.add_argument(
+        "--db",
+        metavar="URL",
+        help="an EMPTY database to run on (e.g. postgresql+psycopg://user@host/db); "
+        "default: an SQLite file in a temporary folder",
+    )
     args = p.parse_args(argv)
 
     with tempfile.TemporaryDirectory(prefix="drivelab-bench-") as tmp:
-        url = f"sqlite:///{Path(tmp) / 'bench.db'}"
+        url = args.db or f"sqlite:///{Path(tmp) / 'bench.db'}"
         run_id = _populate(url, args.runs, args.metric_steps, args.metric_names)
         main_ = _phase(url, run_id, args, cache_entries=256, sse=True, first_step=10**8)
         base = None

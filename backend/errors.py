@@ -76,7 +76,8 @@ def _validation_items(errors: Any) -> list[dict[str, Any]]:
         tag = (e.get("ctx") or {}).get("discriminator")
         if e.get("type") in ("union_tag_invalid", "union_tag_not_found") and tag:
             loc.append(str(tag).strip("'"))  # the field that picks the schema: name it
-        item = {"type": e.get("type", "value_error"), "loc": loc, "msg": e["msg"]}
+        msg = str(e["msg"]).removeprefix("Value error, ")  # pydantic's prefix of our own
+        item = {"type": e.get("type", "value_error"), "loc": loc, "msg": msg}
         if "input" in e:
             item["input"] = e["input"]
         out.append(item)

@@ -70,7 +70,7 @@ class Invalid(DomainError, ValueError):
             {
                 "type": e["type"],
                 "loc": [*prefix, *e["loc"]],
-                "msg": e["msg"],
+                "msg": str(e["msg"]).removeprefix("Value error, "),
                 "input": e.get("input"),
             }
             for e in exc.errors(include_url=False, include_context=False)

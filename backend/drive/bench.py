@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import asyncio
+import contextlib
 import json
 import os
 import secrets
@@ -146,13 +147,18 @@ def browser_session(svc: Service, presses: int, width: int, height: int) -> dict
         fps = []
         for k in range(presses):
             key = "ArrowLeft" if k % 2 == 0 else "ArrowRight"
-            # Each press and release is measured once its effect is drawn: wait for that.
-            page.keyboard.down(key)
-            page.wait_for_timeout(150)
-            page.wait_for_function(f"window.driveStats.latencies_ms.length >= {2 * k + 1}")
-            page.keyboard.up(key)
-            page.wait_for_function(f"window.driveStats.latencies_ms.length >= {2 * k + 2}")
-            page.wait_for_timeout(200)
+            if page.is_visible("#go"):  # the round ended (off the road): drive it again
+                page.keyboard.press("Enter")
+                page.wait_for_timeout(500)
+            # A press and its release, each measured once a frame shows its effect.
+            for action in (page.keyboard.down, page.keyboard.up):
+                seen = page.evaluate("window.driveStats.latencies_ms.length")
+                action(key)
+                with contextlib.suppress(Exception):  # the round ended first: not measured
+                    page.wait_for_function(
+                        f"window.driveStats.latencies_ms.length > {seen}", timeout=5_000
+                    )
+            page.wait_for_timeout(300)
             fps.append(page.evaluate("window.driveStats.fps"))
         stats = page.evaluate("window.driveStats")
         page.close()

@@ -107,13 +107,21 @@ class DriveConnection:
         self.torque = 0.0
         self.seq = 0
         self._ticker: asyncio.Task[None] | None = None
-        self._send_lock = asyncio.Lock()  # the ticker and the receiving loop both send
+        # Every message goes through one outbox and one sender task: the 10 Hz ticks never
+        # wait on a slow reader, and messages keep their order.
+        self._outbox: asyncio.Queue[str] = asyncio.Queue()
+        self._sender: asyncio.Task[None] | None = None
 
     async def send(self, msg: dict[str, Any]) -> None:
-        async with self._send_lock:
-            await self.ws.send_text(json.dumps(msg, separators=(",", ":")))
+        self._outbox.put_nowait(json.dumps(msg, separators=(",", ":")))
+
+    async def _send_loop(self) -> None:
+        while True:
+            text = await self._outbox.get()
+            await self.ws.send_text(text)
 
     async def run(self) -> None:
+        self._sender = asyncio.create_task(self._send_loop())
         try:
             while True:
                 raw = await self.ws.receive_text()
@@ -132,6 +140,9 @@ class DriveConnection:
             await self._stop_ticker()
             if self.session is not None:
                 self.session.abandon()
+            self._sender.cancel()
+            with contextlib.suppress(asyncio.CancelledError, Exception):
+                await self._sender
 
     async def handle(self, msg: dict[str, Any]) -> None:
         kind = msg.get("type")
@@ -229,13 +240,9 @@ class DriveConnection:
             late_ms = max(0.0, (time.monotonic() - deadline) * 1000.0)
             ack = self.seq
             end = s.step(self.steering, self.torque)
-            try:
-                await self.send(
-                    {"type": "state", **s.state(), "ack": ack, "late_ms": round(late_ms, 2)}
-                )
-            except (WebSocketDisconnect, RuntimeError):
-                s.abandon()
-                return
+            await self.send(
+                {"type": "state", **s.state(), "ack": ack, "late_ms": round(late_ms, 2)}
+            )
             if end is not None:
                 await self._finish(end)
                 return

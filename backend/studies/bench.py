@@ -21,7 +21,6 @@ import argparse
 import asyncio
 import base64
 import hashlib
-import http.cookiejar
 import json
 import os
 import random
@@ -166,15 +165,15 @@ async def run_voters(base: str, voters: int, seconds: float, think_s: float) -> 
 
     rng = random.Random(0)
 
-    # One client for all voters (one TLS-free pool; making 200 clients costs seconds of
-    # CPU), which keeps no cookies: each voter sends its own, as a browser would.
-    jar = http.cookiejar.CookieJar(http.cookiejar.DefaultCookiePolicy(allowed_domains=[]))
+    # One client for all voters (making 200 clients costs seconds of CPU). Each voter sends
+    # its own Cookie header, which wins over the client's shared jar; a new voter sends a
+    # neutral one, so that it is not taken for the last voter the jar saw.
     client = httpx.AsyncClient(
         base_url=base,
         timeout=30.0,
-        cookies=httpx.Cookies(jar),
         limits=httpx.Limits(max_connections=voters * 2, max_keepalive_connections=voters * 2),
     )
+    newcomer = {"Cookie": "new=1"}
 
     async def one_voter() -> None:
         nonlocal acks, repeats, errors, voter_count
@@ -183,7 +182,7 @@ async def run_voters(base: str, voters: int, seconds: float, think_s: float) -> 
         while time.monotonic() < deadline:
             voter_count += 1
             try:
-                r = await client.post("/api/start", json={})
+                r = await client.post("/api/start", json={}, headers=newcomer)
                 if r.status_code != 200:
                     refused[r.status_code] = refused.get(r.status_code, 0) + 1
                     await asyncio.sleep(0.5)

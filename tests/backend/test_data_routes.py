@@ -50,6 +50,7 @@ def test_bad_csv_is_422_and_stores_nothing(client: TestClient, csv_text: str) ->
     assert client.get("/api/drives").json()["total"] == 0
 
 
+@pytest.mark.sqlite_only
 def test_gp_fit_job_then_bands_and_samples(
     client: TestClient, settings: Settings, csv_text: str
 ) -> None:

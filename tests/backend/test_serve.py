@@ -85,7 +85,8 @@ def test_first_start_seeds_and_ctrl_c_leaves_no_job_running(home: Path) -> None:
     srv = Serve(home, "--workers", "1")
     try:
         kinds = [j["kind"] for j in srv.client.get("/api/jobs").json()["items"]]
-        assert sorted(kinds) == ["demos", "evaluate", "gp-fit", "train"]
+        # The demo chain (other seeds, such as the Turing test's, may queue more).
+        assert {"demos", "evaluate", "gp-fit", "train"} <= set(kinds)
         runs = srv.client.get("/api/runs").json()["items"]
         assert [r["name"] for r in runs] == ["demo-ppo"]
 
@@ -184,7 +185,8 @@ def _api_children(parent: int) -> list[int]:
 def test_several_api_processes_share_the_port_and_one_that_dies_is_replaced(
     home: Path,
 ) -> None:
-    srv = Serve(home, "--workers", "0", "--no-seed", "--api-processes", "2")
+    # No scene server: its process would be one more child.
+    srv = Serve(home, "--workers", "0", "--no-seed", "--api-processes", "2", "--scene-port", "0")
     try:
         wait_for(lambda: len(_api_children(srv.proc.pid)) == 2, timeout=30, every=0.1)
         # Fresh connections (each may land on either process) all get answers.

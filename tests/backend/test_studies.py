@@ -186,3 +186,26 @@ def test_every_admin_route_refuses_a_voter(served) -> None:
             assert r.status_code in (401, 403), (method, concrete, r.status_code)
             checked += 1
     assert checked > 20
+
+
+def test_pair_mode_balances_sides_and_scores_the_side(served) -> None:
+    c, humans, ev = served
+    st = _make(c, humans, ev, mode="pair", n_clips=4, open_when_built=True)
+    slug = st["vote_url"].rsplit("/", 1)[1]
+    assert st["items"] == 4
+    voter = TestClient(c.app)
+    voter.post(f"/vote/{slug}/api/start", json={})
+    while (nxt := voter.get(f"/vote/{slug}/api/next").json())["item"]:
+        assert len(nxt["clips"]) == 2
+        r = voter.post(f"/vote/{slug}/api/votes", json={"item": nxt["item"], "answer": "a"})
+        assert r.status_code == 200
+    bad = voter.post(f"/vote/{slug}/api/votes", json={"item": "x", "answer": "person"})
+    assert bad.status_code == 404
+    res = c.get(f"/api/studies/{st['id']}/results", headers=AUTH).json()
+    sides = [x["human_side"] for x in res["by_clip"]]
+    assert sorted(sides) == ["a", "a", "b", "b"]
+    assert res["n"] == 4 and res["correct"] == 2 and "d_prime" not in res
+    rows = list(
+        csv.DictReader(io.StringIO(c.get(f"/api/studies/{st['id']}/votes.csv", headers=AUTH).text))
+    )
+    assert {r["truth"] for r in rows} == {"synthetic"} and {r["answer"] for r in rows} == {"a"}

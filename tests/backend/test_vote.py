@@ -57,7 +57,10 @@ def test_a_voter_who_sees_everything_but_the_motion_stays_at_chance(served) -> N
     pages = set()
     for _ in range(N_STUDIES):
         sid, slug = _study(c, humans, ev, n_clips=N_ITEMS)
-        voter = TestClient(c.app)
+        # The module's client, whose portal stays open (a new TestClient per request costs a
+        # thread and an event loop); a fresh cookie jar makes it a new voter.
+        voter = c
+        voter.cookies.clear()
         pages.add(voter.get(f"/vote/{slug}").content)
         voter.post(f"/vote/{slug}/api/start", json={})
         position = 0

@@ -155,8 +155,6 @@ def signed_in_context(browser: Any, live_server: LiveServer) -> Iterator[Any]:
         context.close()
 
 
-
-
 @dataclass
 class PageWatch:
     """What went wrong in a page: console errors, uncaught exceptions, failed requests."""

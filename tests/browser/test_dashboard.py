@@ -1,7 +1,7 @@
 """The dashboard in a real browser, against a real `drivelab serve` (tests/browser/conftest.py).
 
-One server, one browser for the module. The pipeline's slow part (synthetic demos and their
-GP fit) is queued by the first test and runs in the server's worker while the page tests run.
+One server, one browser for the module. The tests that need the worker to make demos, fit a
+GP and train (minutes on a busy 2-core machine) are marked slow: `pytest -m slow tests/browser`.
 """
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ import pytest
 
 from tests.browser.conftest import LiveServer, screenshot, watched_page
 
-WAIT_S = 120.0
+WAIT_S = 300.0
 PAGES = ["/overview", "/new", "/compare", "/human", "/demos"]
 
 
@@ -38,6 +38,35 @@ def api(live_server: LiveServer) -> Iterator[httpx.Client]:
         timeout=30,
     ) as c:
         yield c
+
+
+@pytest.fixture(scope="module")
+def dash_context(browser: Any, live_server: LiveServer) -> Iterator[Any]:
+    """A signed-in context whose embedded 3D view (helper D's, tested there) is a blank page:
+    software WebGL on two busy cores would slow every page here to a crawl."""
+    context = browser.new_context(base_url=live_server.url, viewport={"width": 1280, "height": 860})
+    context.route(
+        f"http://127.0.0.1:{live_server.scene_port}/**",
+        lambda route: route.fulfill(
+            status=200, content_type="text/html", body="<!doctype html><title>3D view</title>"
+        ),
+    )
+    r = context.request.post("/api/session", data={"token": live_server.token})
+    assert r.status == 200, r.text()
+    try:
+        yield context
+    finally:
+        context.close()
+
+
+@pytest.fixture
+def dash_page(dash_context: Any) -> Iterator[Any]:
+    page = watched_page(dash_context)
+    try:
+        yield page
+        page.watch.check()
+    finally:
+        page.close()
 
 
 @pytest.fixture(scope="module")
@@ -83,9 +112,7 @@ def _leaks(page: Any, token: str) -> list[str]:
     return found
 
 
-def test_sign_in_page_then_sign_out(
-    browser: Any, live_server: LiveServer, queued_fit: dict[str, int]
-) -> None:
+def test_sign_in_page_then_sign_out(browser: Any, live_server: LiveServer) -> None:
     context = browser.new_context(base_url=live_server.url)
     page = watched_page(context)
     page.watch.allow(401)  # the wrong token, on purpose
@@ -118,10 +145,8 @@ def test_sign_in_page_then_sign_out(
         context.close()
 
 
-def test_pages_load_clean_on_an_empty_database(
-    signed_in_page: Any, live_server: LiveServer
-) -> None:
-    page = signed_in_page
+def test_pages_load_clean_on_an_empty_database(dash_page: Any, live_server: LiveServer) -> None:
+    page = dash_page
     for path in PAGES:
         page.goto(path)
         page.wait_for_selector("body[data-ready]")  # the page finished loading and is live
@@ -132,8 +157,8 @@ def test_pages_load_clean_on_an_empty_database(
     assert "Create a run" in page.inner_text("#runs")
 
 
-def test_bad_form_value_shows_the_api_message(signed_in_page: Any) -> None:
-    page = signed_in_page
+def test_bad_form_value_shows_the_api_message(dash_page: Any) -> None:
+    page = dash_page
     page.watch.allow(422)
     page.goto("/new")
     page.fill("#demos-participants", "99")
@@ -151,8 +176,8 @@ def test_bad_form_value_shows_the_api_message(signed_in_page: Any) -> None:
     page.wait_for_selector("#run-form .field[data-field=total_steps] .field-error:not(:empty)")
 
 
-def test_csv_upload_with_a_bad_line_shows_the_line(signed_in_page: Any, api: httpx.Client) -> None:
-    page = signed_in_page
+def test_csv_upload_with_a_bad_line_shows_the_line(dash_page: Any, api: httpx.Client) -> None:
+    page = dash_page
     page.watch.allow(422)
     header = (
         "driver,source,track,layout,layout_seed,round,practice,t_s,s_m,lap,x_m,y_m,"
@@ -179,8 +204,9 @@ def test_csv_upload_with_a_bad_line_shows_the_line(signed_in_page: Any, api: htt
     assert api.get("/api/drives", params={"driver": "pat"}).json()["total"] == 0
 
 
-def test_gp_panel_draws_its_band(signed_in_page: Any, gp_fit: int) -> None:
-    page = signed_in_page
+@pytest.mark.slow
+def test_gp_panel_draws_its_band(dash_page: Any, gp_fit: int) -> None:
+    page = dash_page
     page.goto(f"/human?fit={gp_fit}")
     page.wait_for_selector("body[data-ready]", timeout=WAIT_S * 1000)
     assert not page.watch.problems, page.watch.problems
@@ -217,10 +243,11 @@ def test_gp_panel_draws_its_band(signed_in_page: Any, gp_fit: int) -> None:
     screenshot(page, "human")
 
 
+@pytest.mark.slow
 def test_run_from_the_form_trains_live_and_cancels_from_the_page(
-    signed_in_page: Any, api: httpx.Client, gp_fit: int, live_server: LiveServer
+    dash_page: Any, api: httpx.Client, gp_fit: int, live_server: LiveServer
 ) -> None:
-    page = signed_in_page
+    page = dash_page
     page.goto("/new")
     page.wait_for_selector("body[data-ready]")
     page.select_option("#run-experiment", "__new__")
@@ -265,10 +292,11 @@ def test_run_from_the_form_trains_live_and_cancels_from_the_page(
     screenshot(page, "overview")
 
 
+@pytest.mark.slow
 def test_pages_load_clean_with_data(
-    signed_in_page: Any, api: httpx.Client, live_server: LiveServer
+    dash_page: Any, api: httpx.Client, live_server: LiveServer
 ) -> None:
-    page = signed_in_page
+    page = dash_page
     run_id = api.get("/api/runs").json()["items"][0]["id"]
     for path in [*PAGES, f"/run?id={run_id}", f"/compare?runs={run_id}"]:
         page.goto(path)

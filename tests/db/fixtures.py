@@ -39,6 +39,8 @@ def any_db_url(
     sqlite_url = _sqlite_url(tmp_path, monkeypatch)
     if request.param == "sqlite":
         return sqlite_url
+    if request.node.get_closest_marker("sqlite_only"):
+        pytest.skip("sqlite_only: a slow learner job; the store tests cover PostgreSQL")
     server = request.getfixturevalue("pg_server")
     url: str = server.new_database(pg.TEMPLATE)
     request.addfinalizer(lambda: server.drop_database(url))

@@ -71,9 +71,7 @@ def test_upgrade_from_first_schema_keeps_data(blank_db_url: str) -> None:
         if c.dialect.name == "postgresql":
             # Rows written with explicit ids leave the id sequences behind.
             for table in ("jobs", "experiments", "runs"):
-                c.execute(
-                    text(f"SELECT setval(pg_get_serial_sequence('{table}', 'id'), 1)")
-                )
+                c.execute(text(f"SELECT setval(pg_get_serial_sequence('{table}', 'id'), 1)"))
     upgrade(engine)
     assert current_revision(engine) == head_revision()
     with engine.connect() as c:

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import pytest
 
-from workers.gp import DriverGP
 from tests.gp.synthetic import PAPER_TRACK_LENGTH_M, SyntheticRounds, synthetic_rounds
+from workers.gp import DriverGP
 
 
 @pytest.fixture(scope="session")

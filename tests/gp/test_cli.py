@@ -7,9 +7,9 @@ from pathlib import Path
 import pytest
 
 from tests.gp.helpers import rounds_to_drives
+from tests.gp.synthetic import synthetic_rounds
 from workers.cli.main import main
 from workers.gp import DriverGP
-from tests.gp.synthetic import synthetic_rounds
 
 
 def test_plot_writes_figure_4_and_5(expert_fit: DriverGP, tmp_path: Path) -> None:

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from tests.gp.helpers import rounds_to_drives
-from workers.gp import DriverGP
 from tests.gp.synthetic import SyntheticRounds
+from workers.gp import DriverGP
 
 
 def test_fit_from_drives_excludes_practice(short_track: SyntheticRounds) -> None:

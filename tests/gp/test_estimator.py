@@ -8,8 +8,8 @@ from sklearn.exceptions import NotFittedError
 from sklearn.gaussian_process import GaussianProcessRegressor
 from sklearn.gaussian_process.kernels import ConstantKernel, RationalQuadratic, WhiteKernel
 
-from workers.gp import ArcLengthGP, DriverGP
 from tests.gp.synthetic import SyntheticRounds, synthetic_rounds
+from workers.gp import ArcLengthGP, DriverGP
 from workers.gp.threads import single_blas_thread
 
 

@@ -11,10 +11,10 @@ from workers.gp import DriverGP
 @pytest.mark.slow
 @pytest.mark.parametrize("noise", ["homoscedastic", "heteroscedastic"])
 def test_coverage_and_samples_on_the_workers_human_default_expert(noise: str) -> None:
-    synth = pytest.importorskip("workers.human.synth")
+    from workers.human.synth import default_expert_drives
     from workers.sim import get_track
 
-    drives = synth.default_expert_drives()
+    drives = default_expert_drives()
     length = get_track(drives[0].track).length_m
     fit = DriverGP(length, noise=noise).fit(drives)  # type: ignore[arg-type]
     d_paths, v_paths = fit.sample_paths(100, seed=0)

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from workers.gp import ArcLengthGP, DriverGP
 from tests.gp.synthetic import SyntheticRounds
+from workers.gp import ArcLengthGP, DriverGP
 
 
 def _inside(gp: ArcLengthGP, paths: np.ndarray) -> np.ndarray:

@@ -8,9 +8,9 @@ import json
 import numpy as np
 import pytest
 
+from tests.gp.synthetic import SyntheticRounds
 from workers.gp import DriverGP, compare
 from workers.gp.similarity import gaussian_curves
-from tests.gp.synthetic import SyntheticRounds
 
 
 def test_identical_fits(expert_fit: DriverGP) -> None:

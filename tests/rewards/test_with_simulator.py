@@ -3,11 +3,9 @@
 from __future__ import annotations
 
 import numpy as np
-import pytest
 
-sim = pytest.importorskip("workers.sim")
-
-from workers.rewards import DrivingReward, ReferencePaths, RewardConfig  # noqa: E402
+import workers.sim as sim
+from workers.rewards import DrivingReward, ReferencePaths, RewardConfig
 
 
 def test_stochastic_reward_in_the_batched_env() -> None:

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from tests.rl.fake_env import LAP_M, FakeBatchedEnv, toy_reference
-from workers.rewards import DrivingReward, RewardConfig
 from workers.pipeline.evaluation import band_measures, evaluate_policy
+from workers.rewards import DrivingReward, RewardConfig
 from workers.rl.evaluate import round_ids
 from workers.rl.networks import MDNActorCritic
 

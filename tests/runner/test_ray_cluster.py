@@ -34,13 +34,19 @@ pytestmark = pytest.mark.slow  # two Ray nodes and a PostgreSQL server: about a 
 
 @pytest.fixture
 def two_nodes() -> Iterator[tuple[Any, Any, Any]]:
-    cluster = Cluster(
-        initialize_head=True,
-        connect=False,
-        head_node_args={"num_cpus": 1, "include_dashboard": False},
-    )
-    second = cluster.add_node(num_cpus=1)
-    cluster.wait_for_nodes()
+    for attempt in range(3):
+        # A raylet must register within Ray's fixed 30 s: on a machine loaded with other
+        # work it sometimes does not, so the cluster gets a few tries.
+        cluster = Cluster(initialize_head=False, connect=False)
+        try:
+            cluster.add_node(num_cpus=1, include_dashboard=False)
+            second = cluster.add_node(num_cpus=1)
+            cluster.wait_for_nodes()
+            break
+        except Exception:
+            cluster.shutdown()
+            if attempt == 2:
+                raise
     try:
         yield cluster, cluster.head_node, second
     finally:
@@ -157,15 +163,15 @@ def test_two_nodes_share_the_queue_and_a_lost_node_is_resumed_elsewhere(
         # ...and every step's point is stored exactly once: none lost, none doubled.
         assert _steps(db, run_id) == list(range(1, 41))
         with db.read() as s:
-            values = s.scalars(
-                select(MetricPoint.value).where(MetricPoint.run_id == run_id)
-            ).all()
+            values = s.scalars(select(MetricPoint.value).where(MetricPoint.run_id == run_id)).all()
         assert sorted(values) == [float(i) for i in range(1, 41)]
     finally:
-        proc.send_signal(signal.SIGTERM)
+        # Ctrl-C: Ray's driver takes SIGTERM over (it exits at once with status 15).
+        proc.send_signal(signal.SIGINT)
         try:
             output, _ = proc.communicate(timeout=60)
         except subprocess.TimeoutExpired:
             proc.kill()
             output, _ = proc.communicate()
-    assert proc.returncode == 0, output[-3000:]
+    assert proc.returncode == 0, (proc.returncode, output[-3000:])
+    assert "ray worker:" in output

@@ -18,6 +18,7 @@ const STEER_RATE_PER_S = 2.2; // keyboard steering ramps to full lock in about 0
 const STEER_RETURN_PER_S = 3.5; // and back to straight a little faster
 const PEDAL_RATE_PER_S = 3.0;
 const MAX_PIXELS = 360_000; // drawn pixels at most: software WebGL pays for each one
+const INPUT_MS = 20; // the keyboard and gamepad are read at 50 Hz
 const RESEND_MS = 100; // controls are sent on change, and at least this often
 const RECONNECT_DELAYS_MS = [500, 1000, 2000, 4000, 8000];
 const SESSIONS_KEY = "drivelab.drive.sessions"; // participant -> session key, this browser
@@ -176,10 +177,13 @@ function displayedPose(now) {
 let frameTimes = [];
 let lastPadCheck = 0;
 let padCount = 0;
-let lastFrame = performance.now();
-function frame(now) {
-  const dt = Math.min(0.25, (now - lastFrame) / 1000); // a slow frame still ramps in time
-  lastFrame = now;
+// The controls are read and sent on their own clock, not per frame: a slow frame (software
+// WebGL) must not slow the steering ramp or the controls' way to the server.
+let lastInput = performance.now();
+function inputTick() {
+  const now = performance.now();
+  const dt = Math.min(0.25, (now - lastInput) / 1000);
+  lastInput = now;
   const pad = selectedPad();
   if (pad) padControls(pad);
   else keyboardControls(dt);
@@ -188,6 +192,10 @@ function frame(now) {
     if (pads.connectedPads().length !== padCount) refreshPads();
   }
   sendControls(now);
+}
+setInterval(inputTick, INPUT_MS);
+
+function frame(now) {
   showInput();
   if (view) {
     const pose = displayedPose(now);

@@ -24,7 +24,7 @@ COMMAND: str | None = None  # the command being parsed; None: build every comman
 
 def building_for(command: str) -> bool:
     """Whether `command`'s costly flags are wanted now (its own call, or a full parser)."""
-    return COMMAND is None or COMMAND == command
+    return COMMAND is None or command == COMMAND
 
 
 def field_comments(cls: type) -> dict[str, str]:

@@ -17,6 +17,7 @@ BENCHMARKS: dict[str, str] = {
     "api": "backend.bench",  # the service under a poll storm
     "drive": "backend.drive.bench",  # drive page: key-to-frame latency, fps, CPU per session
     "voting": "backend.studies.bench",  # Turing test: concurrent voters, p99, nothing lost
+    "chart": "backend.chart_bench",  # dashboard charts in Chromium: draw, append, update latency
 }
 
 

@@ -79,7 +79,8 @@ def _fit(args: argparse.Namespace) -> int:
     if len(drivers) > 1:
         raise UserError(f"demos of several drivers ({', '.join(drivers)}); choose with --driver")
     length = _track_length(drives, args.track_length_m)
-    fit = DriverGP(length, noise=args.noise, grid_step_m=args.grid_step_m)
+    noise = {"noise": args.noise} if args.noise else {}  # else DriverGP's own default
+    fit = DriverGP(length, grid_step_m=args.grid_step_m, **noise)
     bar, progress = _progress_bar("gp fit")
     try:
         fit.fit(drives, progress=progress)
@@ -156,8 +157,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
     fit.add_argument(
         "--noise",
         choices=("homoscedastic", "heteroscedastic"),
-        default="homoscedastic",
-        help="one noise level along s, or one per station (default homoscedastic)",
+        default=None,
+        help="one noise level along s (the paper's band), or one per station (default: "
+        "DriverGP's default)",
     )
     fit.add_argument("--grid-step-m", type=float, default=1.0, help="evaluation grid step")
     fit.add_argument(

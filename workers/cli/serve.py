@@ -46,16 +46,12 @@ def register(subparsers: Any) -> None:
     _add_options(
         subparsers.add_parser(
             "serve",
-            help="start the web service (API, dashboard) with embedded workers",
-            description="Start the API on http://HOST:PORT/ with N embedded job workers. "
-            "Ctrl-C stops both; running jobs go back to the queue and resume later.",
-        )
-    )
-    _add_options(
-        subparsers.add_parser(
-            "run",
-            help="the main job: `serve` with its defaults (what `make run` calls)",
-            description="Same as `drivelab serve`.",
+            aliases=["run"],  # `make run`: the main job
+            help="start the web service (the API and the pages of web/) with embedded "
+            "workers; alias: run",
+            description="Start the API and the web pages on http://HOST:PORT/ with N "
+            "embedded job workers; on an empty database it first queues the synthetic demo "
+            "experiment. Ctrl-C stops both; running jobs go back to the queue and resume later.",
         )
     )
 

@@ -12,7 +12,6 @@ def register(sub: argparse._SubParsersAction) -> None:
     parser = sub.add_parser("sim", help="simulator geometry: export JSON, render PNG")
     cmds = parser.add_subparsers(dest="sim_command", metavar="SUBCOMMAND", required=True)
 
-
     export = cmds.add_parser("export", help="write centerline, edges, obstacles (m) as JSON")
     add_place_flags(export)
     export.add_argument("--out", required=True, metavar="FILE", help="the JSON file to write")

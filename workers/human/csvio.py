@@ -28,7 +28,6 @@ from pathlib import Path
 import numpy as np
 
 from workers.errors import UserError
-
 from workers.human.drive import COLUMNS, SAMPLE_RATE_HZ, SOURCES, Drive
 from workers.sim.car import MAX_SPEED_KMH
 from workers.sim.track import HALF_ROAD_M

@@ -28,7 +28,6 @@ COLUMNS: tuple[str, ...] = (
 )
 
 
-
 class DriveSource(StrEnum):
     """Who drove: the names stored with every drive (CSV column `source`, the database)."""
 

@@ -25,7 +25,8 @@ def comparison_png(result: Any, band: dict[str, Any], path: str | Path, title: s
     for ax, key, unit in ((axes[0], "D", "m"), (axes[1], "V", "km/h")):
         mean = np.asarray(band[f"{key}_mean"])
         std = np.asarray(band[f"{key}_std"])
-        ax.fill_between(grid, mean - BAND_Z_99 * std, mean + BAND_Z_99 * std, color="tab:blue",
+        lo, hi = mean - BAND_Z_99 * std, mean + BAND_Z_99 * std
+        ax.fill_between(grid, lo, hi, color="tab:blue",
                         alpha=0.25, label="expert 99 % band")  # fmt: skip
         ax.plot(grid, mean, color="tab:blue", lw=1.0, label="expert mean")
         y = result.trace[key]
@@ -44,8 +45,8 @@ def comparison_png(result: Any, band: dict[str, Any], path: str | Path, title: s
                 sd.append(float(np.std(y[sel])))
         if centers:
             c, m_, d_ = np.array(centers), np.array(mu), np.array(sd)
-            ax.fill_between(c, m_ - BAND_Z_99 * d_, m_ + BAND_Z_99 * d_, color="tab:orange", alpha=0.3,
-                            label=f"agent ±{BAND_Z_99} σ (10 m bins)")  # fmt: skip
+            ax.fill_between(c, m_ - BAND_Z_99 * d_, m_ + BAND_Z_99 * d_, color="tab:orange",
+                            alpha=0.3, label=f"agent ±{BAND_Z_99} σ (10 m bins)")  # fmt: skip
             ax.plot(c, m_, color="tab:orange", lw=1.0)
         ax.set_ylabel(f"{key} ({unit})")
         ax.grid(alpha=0.3)

@@ -4,12 +4,22 @@ report, against wall-clock time and env steps, how well the agent drives and how
     python -m workers.rl.bench --minutes 60 --out out/bench
 
 Every `--eval-every` minutes of training the deterministic policy drives `--eval-rounds`
-rounds from the start line (the evaluation does not count as training time). At the end it
-drives `--rounds` rounds deterministically and stochastically, writes learning_curve.png,
-comparison_{deterministic,stochastic}.png, bench.json, agent.pt (the final policy, with the
-command, seed and commit) and best_agent.pt (the best evaluated policy), and prints as its
-last line one JSON object with `minutes`, `env_steps`, `rounds_completed`, `collisions`,
-`D_in_band`, `V_in_band`, `speed_bias_kmh` (those of the final deterministic evaluation).
+rounds from the start line (the learning curve), and a validation drive of as many
+stochastic rounds with another sampling seed picks the best checkpoint (the evaluation does
+not count as training time). At the end it drives `--rounds` (7) rounds deterministically
+and stochastically, ranks both among the reference drivers (`workers/pipeline/scorecard.py`:
+scorecard.json/.txt/.png), writes learning_curve.png, comparison_{deterministic,stochastic}.png,
+bench.json, agent.pt (the final policy, with the command, seed and commit) and best_agent.pt
+(the best validated policy), and prints as its last line one JSON object with `minutes`,
+`env_steps`, `rounds_completed`, `collisions`, `D_in_band`, `V_in_band`, `speed_bias_kmh`
+(the final deterministic evaluation against the checkpoint's band), the scorecard's
+`D_in_band_hetero`, `V_in_band_hetero`, `D_var_ratio_median`, `V_var_ratio_median`,
+`c2st_accuracy`, `scorecard_rank`, and `seeds` (one such object per seed). `--seeds N` trains
+N seeds one after the other (out/seed-K/ each) and adds `mean` and `range` over them; on a
+2-core machine side by side is not faster (one core per training).
+
+Presets: `paper` and `paper-bf16` train with the paper's reward, `drivelab` (the default)
+with the drivelab reward and a KL limit.
 """
 
 from __future__ import annotations
@@ -26,9 +36,15 @@ PRESETS: dict[str, dict[str, Any]] = {
     # The paper's learner (Appendix table as settled in DESIGN.md), 16 cars in parallel.
     "paper": {},
     # The same algorithm and hyperparameters with the update's MLP trunks in bf16 (heads,
-    # log-probs and losses in fp32): ~1.35x faster updates measured on this machine.
+    # log-probs and losses in fp32); its speed-up is in the README (Learning).
     "paper-bf16": {"bf16_autocast": True},
+    # drivelab's default: paper-bf16, the drivelab reward (the paper's + the speed-cap term,
+    # workers/rewards/config.py) and a KL limit of 0.02 per update (CleanRL's target_kl).
+    "drivelab": {"bf16_autocast": True, "target_kl": 0.02},
 }
+# The reward preset (workers.rewards.config) each bench preset trains with.
+REWARD_PRESETS = {"paper": "paper", "paper-bf16": "paper", "drivelab": "drivelab"}
+VALIDATION_SEED = 1000  # validation drives sample with this seed; the final test uses 0
 
 
 def _git_commit() -> str:
@@ -45,11 +61,16 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--minutes", type=float, default=60.0, help="training wall-clock budget")
     ap.add_argument("--out", type=Path, default=Path("out/bench"))
     ap.add_argument("--seed", type=int, default=1)
-    ap.add_argument("--preset", choices=sorted(PRESETS), default="paper")
+    ap.add_argument("--preset", choices=sorted(PRESETS), default="drivelab")
+    ap.add_argument("--seeds", type=int, default=1,
+                    help="train seeds --seed .. --seed + N - 1 one after the other")  # fmt: skip
     ap.add_argument("--reward", choices=("deterministic", "stochastic"), default="stochastic")
     ap.add_argument("--eval-every", type=float, default=10.0, help="minutes between evaluations")
     ap.add_argument("--eval-rounds", type=int, default=2)
-    ap.add_argument("--rounds", type=int, default=2, help="rounds of the final evaluation")
+    ap.add_argument("--rounds", type=int, default=7, help="rounds of the final evaluation")
+    ap.add_argument(
+        "--no-scorecard", action="store_true", help="skip the scorecard (references: minutes once)"
+    )
     ap.add_argument("--reference", type=Path, default=None, help="HumanReference .npz or folder")
     ap.add_argument(
         "--set",
@@ -60,7 +81,40 @@ def main(argv: list[str] | None = None) -> int:
     )
     ap.add_argument("--resume", type=Path, default=None)
     args = ap.parse_args(argv)
+    if args.seeds < 1:
+        ap.error("--seeds must be at least 1")
+    command = shlex.join(["python", "-m", "workers.rl.bench", *(argv or sys.argv[1:])])
+    seeds = [args.seed + k for k in range(args.seeds)]
+    per_seed = []
+    for seed in seeds:
+        out = args.out if args.seeds == 1 else args.out / f"seed-{seed}"
+        per_seed.append(run_seed(args, seed, out, command))
+    result = {**per_seed[0], "seeds": per_seed}
+    if args.seeds > 1:
+        result = {"seeds": per_seed, **_across_seeds(per_seed)}
+        (args.out / "bench_seeds.json").write_text(json.dumps(result, indent=2))
+    print(json.dumps(result))
+    return 0
 
+
+SEED_KEYS = ("minutes", "env_steps", "rounds_completed", "collisions", "D_in_band",
+             "V_in_band", "speed_bias_kmh", "D_in_band_hetero", "V_in_band_hetero",
+             "D_var_ratio_median", "V_var_ratio_median", "c2st_accuracy")  # fmt: skip
+
+
+def _across_seeds(rows: list[dict[str, Any]]) -> dict[str, Any]:
+    """Mean and range over the seeds of every numeric key."""
+    out: dict[str, Any] = {"mean": {}, "range": {}}
+    for k in SEED_KEYS:
+        vals = [r[k] for r in rows if isinstance(r.get(k), (int, float))]
+        if vals:
+            out["mean"][k] = sum(vals) / len(vals)
+            out["range"][k] = [min(vals), max(vals)]
+    return out
+
+
+def run_seed(args: argparse.Namespace, seed: int, out: Path, command: str) -> dict[str, Any]:
+    """Train one seed for args.minutes, evaluate, score; returns its JSON-line object."""
     from workers.pipeline.evaluation import evaluate_policy, evaluation_env
     from workers.pipeline.plots import comparison_png
     from workers.pipeline.training import setup_training
@@ -73,17 +127,15 @@ def main(argv: list[str] | None = None) -> int:
 
     values: dict[str, Any] = {
         **PRESETS[args.preset],
-        "seed": args.seed,
+        "seed": seed,
         "total_steps": 10**9,  # the time budget ends the run
-        "reward": RewardConfig(mode=args.reward),
+        "reward": RewardConfig.from_preset(REWARD_PRESETS[args.preset], args.reward),
         "reference_path": str(args.reference) if args.reference else None,
         **parse_sets(args.set),
     }
     config = TrainConfig.from_dict(values)
-    out: Path = args.out
     out.mkdir(parents=True, exist_ok=True)
-    command = shlex.join(["python", "-m", "workers.rl.bench", *(argv or sys.argv[1:])])
-    meta = {"command": command, "seed": str(args.seed), "commit": _git_commit(),
+    meta = {"command": command, "seed": str(seed), "commit": _git_commit(),
             "preset": args.preset}  # fmt: skip
     trainer = setup_training(config, out, meta=meta)
     if args.resume is not None:
@@ -104,8 +156,13 @@ def main(argv: list[str] | None = None) -> int:
             **{k: v for k, v in res.summary().items() if k != "end_reasons"},
             "end_reasons": res.end_reasons,
         }
-        # Keep the policy of every evaluation: PPO can lose a good policy later, and the
-        # best evaluated one (no collision, most rounds, most D in band) is what ships.
+        # Validation (not the test): 2 stochastic rounds sampled with another seed. The
+        # best validated policy (no collision, most rounds, most D and V in band) ships as
+        # best_agent.pt: PPO can lose a good policy later.
+        val = evaluate_policy(trainer.policy, eval_env, band, args.eval_rounds, "stochastic",
+                              seed=VALIDATION_SEED, fit_gp=False)  # fmt: skip
+        trainer.policy.train()
+        point["validation"] = {k: v for k, v in val.summary().items() if k != "end_reasons"}
         point["checkpoint"] = str(trainer.save(out / "checkpoints" / f"eval-{index:02d}.pt"))
         with (out / "curve.jsonl").open("a") as f:
             f.write(json.dumps(point) + "\n")
@@ -130,13 +187,20 @@ def main(argv: list[str] | None = None) -> int:
                        title=f"PPO-MDN, {args.reward} reward, preset {args.preset}",
                        metrics_rows=read_metrics(out / "metrics.jsonl"))  # fmt: skip
     final: dict[str, Any] = {}
+    results: dict[str, Any] = {}
     env = evaluation_env(config.track, config.layout, config.layout_seed, args.rounds)
     for mode in ("deterministic", "stochastic"):
         res = evaluate_policy(trainer.policy, env, band, args.rounds, mode, seed=0)  # type: ignore[arg-type]
         comparison_png(res, band, out / f"comparison_{mode}.png", title=f"agent ({mode})")
         final[mode] = res.summary()
+        results[mode] = res
     agent = export_policy(ckpt, out / "agent.pt", meta)
-    best = max(points, key=lambda p: (p["collisions"] == 0, p["rounds_completed"], p["D_in_band"]))
+
+    def validated(p: dict[str, Any]) -> tuple[bool, int, float]:
+        v = p["validation"]
+        return v["collisions"] == 0, v["rounds_completed"], v["D_in_band"] + v["V_in_band"]
+
+    best = max(points, key=validated)
     best_agent = export_policy(best["checkpoint"], out / "best_agent.pt",
                                {**meta, "evaluated_at_minutes": str(best["minutes"])})  # fmt: skip
     det = final["deterministic"]
@@ -149,11 +213,27 @@ def main(argv: list[str] | None = None) -> int:
         "V_in_band": det["V_in_band"],
         "speed_bias_kmh": det["speed_bias_kmh"],
     }
+    if not args.no_scorecard:
+        from workers.pipeline.scorecard import evaluation_scorecard, scorecard_png, table
+
+        flat, rows = evaluation_scorecard(
+            [(f"agent seed {seed} (deterministic)", results["deterministic"]),
+             (f"agent seed {seed} (stochastic)", results["stochastic"])],
+            config.track, config.layout, config.layout_seed, config.expert_seed,
+        )  # fmt: skip
+        result.update(flat)
+        result["scorecard_rank"] = next(r["rank"] for r in rows if r["kind"] == "agent")
+        (out / "scorecard.json").write_text(json.dumps(rows, indent=2))
+        (out / "scorecard.txt").write_text(table(rows) + "\n")
+        scorecard_png(rows, out / "scorecard.png", title=f"bench seed {seed}")
+        report_rows: Any = rows
+    else:
+        report_rows = None
     report = {**result, "final": final, "curve": points, "agent": str(agent),
-              "best_agent": str(best_agent), "best_point": best, "meta": meta}  # fmt: skip
+              "best_agent": str(best_agent), "best_point": best, "meta": meta,
+              "scorecard": report_rows}  # fmt: skip
     (out / "bench.json").write_text(json.dumps(report, indent=2))
-    print(json.dumps(result))
-    return 0
+    return {"seed": seed, **result}
 
 
 if __name__ == "__main__":

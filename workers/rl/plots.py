@@ -7,6 +7,7 @@ from typing import Any
 
 import numpy as np
 
+
 def learning_curve_png(
     points: list[dict[str, Any]],
     path: str | Path,

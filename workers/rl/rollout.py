@@ -18,8 +18,6 @@ import torch
 from workers.rl import mixture
 from workers.rl.batch_size import DynamicBatchSize
 from workers.rl.networks import MDNActorCritic
-from workers.sim.core import END_REASONS
-
 
 # reset_fn(mask) -> observations of all cars after resetting those in mask (N, obs_dim)
 ResetFn = Callable[[np.ndarray], np.ndarray]

@@ -13,7 +13,6 @@ from typing import Any
 
 import numpy as np
 
-
 from workers.sim.start import START_SPEED_RANGE_KMH as DEFAULT_SPEED_RANGE_KMH
 
 

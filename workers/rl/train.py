@@ -31,8 +31,8 @@ from workers.rl.gae import compute_gae
 from workers.rl.metrics import MetricsWriter
 from workers.rl.ppo import PPOBatch, PPOHyper, ppo_update
 from workers.rl.rollout import EpisodeTracker, collect_rollout
-from workers.sim.core import END_REASONS
 from workers.rl.rsi import ReferenceStateSampler
+from workers.sim.core import END_REASONS
 
 LAST_CHECKPOINT = "checkpoints/last.pt"
 METRICS_FILE = "metrics.jsonl"
