@@ -136,5 +136,3 @@ def websocket_allowed(websocket: WebSocket) -> bool:
     if origin is None or host is None or origin.split("://", 1)[-1] != host:
         return False
     return browser_session.lookup(websocket.app.state.db, session_id) is not None
-
-

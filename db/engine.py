@@ -65,7 +65,16 @@ def make_engine(url: str | None = None, **kwargs: Any) -> Engine:
     url = url or default_url()
     parsed = make_url(url)
     if parsed.get_backend_name() != "sqlite":
-        return create_engine(url, pool_pre_ping=True, **kwargs)
+        # A bounded pool makes an async route wait on the event loop for a connection that
+        # only the loop can return (see below): a large overflow, within the server's
+        # max_connections (100 by default; raise it for several API processes).
+        return create_engine(
+            url,
+            pool_pre_ping=True,
+            pool_size=kwargs.pop("pool_size", 16),
+            max_overflow=kwargs.pop("max_overflow", 64),
+            **kwargs,
+        )
 
     if parsed.database not in (None, "", ":memory:"):
         Path(parsed.database).expanduser().parent.mkdir(parents=True, exist_ok=True)

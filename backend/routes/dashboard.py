@@ -20,7 +20,7 @@ from backend.deps import SessionDep
 from backend.errors import field_error
 from backend.schemas import MAX_ID, EvaluationIn, RunIn
 from db.models import Evaluation, MetricPoint
-from workers.jobs.params import DemosParams, GPFitParams, RunConfig
+from workers.jobs.params import DemosParams, GPFitParams, RunConfig, training_option_fields
 
 router = APIRouter(tags=["dashboard"])
 
@@ -67,11 +67,9 @@ def _fields(model: type[BaseModel], skip: tuple[str, ...] = ()) -> list[dict[str
 
 def _training_options() -> list[dict[str, Any]]:
     """The learner's other settings (`TrainConfig`), settable as a run's `overrides`."""
-    from workers.rl.config import TrainConfig
-
     own = set(RunConfig.model_fields) | {"seed"}
     out = []
-    for f in dataclasses.fields(TrainConfig):
+    for f in training_option_fields():
         if f.name in own or f.default is dataclasses.MISSING:
             continue  # set in the form itself, or a nested block (reward) set as JSON
         value = f.default

@@ -14,7 +14,7 @@ from pydantic import BaseModel, Field
 from sqlalchemy import select
 
 from backend.deps import SessionDep, TxDep
-from backend.errors import not_found
+from backend.errors import not_found, responses
 from backend.schemas import MAX_ID
 from db.models import Drive, Evaluation, Event, GPFit, Run
 
@@ -56,7 +56,7 @@ def scene_info(request: Request, session: SessionDep) -> SceneInfo:
     )
 
 
-@router.post("/scene/selection", response_model=SelectionOut)
+@router.post("/scene/selection", response_model=SelectionOut, responses=responses(404))
 def select_for_scene(body: SceneSelection, session: TxDep) -> SelectionOut:
     """Show a run (its newest evaluation), an evaluation, a drive or a GP fit in the view."""
     if session.get(TABLES[body.kind], body.id) is None:

@@ -88,7 +88,8 @@ def test_first_start_seeds_and_ctrl_c_leaves_no_job_running(home: Path) -> None:
         # The demo chain (other seeds, such as the Turing test's, may queue more).
         assert {"demos", "evaluate", "gp-fit", "train"} <= set(kinds)
         runs = srv.client.get("/api/runs").json()["items"]
-        assert [r["name"] for r in runs] == ["demo-ppo"]
+        assert "demo-ppo" in [r["name"] for r in runs]
+        seeded = len(kinds)
 
         def demos_running() -> bool:
             jobs = srv.client.get("/api/jobs", params={"kind": "demos"}).json()["items"]
@@ -104,17 +105,14 @@ def test_first_start_seeds_and_ctrl_c_leaves_no_job_running(home: Path) -> None:
     assert "admin token" in first_output and "stopped" in first_output
     assert "Traceback" not in first_output, first_output
     statuses = _db_rows(home, "SELECT kind, status, attempts FROM jobs ORDER BY id")
-    assert statuses == [
-        ("demos", "queued", 0),
-        ("gp-fit", "queued", 0),
-        ("train", "queued", 0),
-        ("evaluate", "queued", 0),
-    ]
+    assert [k for k, _, _ in statuses[:4]] == ["demos", "gp-fit", "train", "evaluate"]
+    # Nothing left running, and the job that was running did not use up an attempt.
+    assert {(st, n) for _, st, n in statuses} == {("queued", 0)}
     # A second start does not seed again and does not print the token again; SIGTERM (what
     # a service manager sends) stops it as cleanly as Ctrl-C.
     srv = Serve(home, "--workers", "0")
     try:
-        assert srv.client.get("/api/jobs").json()["total"] == 4
+        assert srv.client.get("/api/jobs").json()["total"] == seeded
         srv.signal_group(signal.SIGTERM)
         assert srv.proc.wait(60) == 0
         out = srv.output()

@@ -72,8 +72,10 @@ def test_bearer_still_works_and_sse_takes_the_cookie(client: TestClient, anon: T
 def test_pages_and_libraries_are_served(anon: TestClient) -> None:
     r = anon.get("/")
     assert r.status_code == 200 and 'type="password"' in r.text
-    assert anon.get("/lib/uplot/dist/uPlot.esm.js").headers["content-type"].startswith(
-        "text/javascript"
+    assert (
+        anon.get("/lib/uplot/dist/uPlot.esm.js")
+        .headers["content-type"]
+        .startswith("text/javascript")
     )
     assert anon.get("/lib/uplot/../../../backend/auth.py").status_code == 404
     assert anon.get("/lib/left-pad/index.js").status_code == 404

@@ -23,10 +23,10 @@ from tests.db import fixtures
 
 TOKEN = "vote-token-0123456789abcdef"
 AUTH = {"Authorization": f"Bearer {TOKEN}"}
-# Ten studies of 40 clips, one voter each: 400 votes on 400 distinct clips (a rule that reads
+# Four studies of 100 clips, one voter each: 400 votes on 400 distinct clips (a rule that reads
 # a clip's bytes must be judged over independent clips, not over repeats of a few).
-N_ITEMS = 40
-N_STUDIES = 10
+N_ITEMS = 100
+N_STUDIES = 4
 
 
 @pytest.fixture(scope="module")

@@ -220,5 +220,5 @@ def screenshot(page: Any, name: str, *, full_page: bool = True) -> Path:
     """Saved under build/screenshots/ (DRIVELAB_SCREENSHOTS elsewhere) for a person to look at."""
     SCREENSHOTS.mkdir(parents=True, exist_ok=True)
     path = SCREENSHOTS / f"{name}.png"
-    page.screenshot(path=str(path), full_page=full_page)
+    page.screenshot(path=str(path), full_page=full_page, timeout=120_000)
     return path

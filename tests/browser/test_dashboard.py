@@ -235,12 +235,12 @@ def test_gp_panel_draws_its_band(dash_page: Any, gp_fit: int) -> None:
         }"""
     )
     assert filled > 0.005, filled  # none without the band
+    screenshot(page, "human")
     page.click("#samples")
     page.wait_for_function(
         "() => window.__drivelab.panels.D.series"
         ".filter((s) => s.startsWith('sample')).length === 100"
     )
-    screenshot(page, "human")
 
 
 @pytest.mark.slow

@@ -3,10 +3,10 @@
 from __future__ import annotations
 
 import io
-import time
 from typing import Any
 
 import numpy as np
+import pytest
 from PIL import Image
 
 from backend.drive.session import DriveSession, SessionPlan
@@ -52,6 +52,9 @@ def _evaluated_run(home: Any) -> int:
         db.dispose()
 
 
+# Slow: viser's scene in software WebGL (SwiftShader) on 2 cores takes most of a minute to
+# draw, and timed out at 30 s in the full suite.
+@pytest.mark.slow
 def test_embedded_view_connects_draws_and_follows(signed_in_page, live_server) -> None:
     run_id = _evaluated_run(live_server.home)
     page = signed_in_page
@@ -59,11 +62,10 @@ def test_embedded_view_connects_draws_and_follows(signed_in_page, live_server) -
     page.goto(f"{live_server.url}/run?id={run_id}")
     frame_el = page.wait_for_selector("#scene-view iframe", timeout=20_000)
     assert frame_el.get_attribute("src") == f"http://127.0.0.1:{live_server.scene_port}/"
+    frame_el.scroll_into_view_if_needed()  # the page loads the view lazily, once in sight
     frame = frame_el.content_frame()
-    t0 = time.monotonic()
     # The scene server's client-connect callback counts the viewer in its panel.
     frame.wait_for_selector("text=viewers: 1", timeout=45_000)
-    print(f"connected after {time.monotonic() - t0:.1f} s")
     # The run's newest evaluation is loaded: the person and the agent, side by side.
     frame.wait_for_selector("text=evaluation", timeout=30_000)
     frame.wait_for_selector("text=2 drive(s)", timeout=30_000)

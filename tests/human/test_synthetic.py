@@ -2,7 +2,7 @@ import numpy as np
 
 from workers.human.expert import lane_keeping_rms, select_expert
 from workers.human.profiles import DEFAULT_PROFILES, STEADY
-from workers.human.synth import default_expert_drives, record_session
+from workers.human.synth import record_session
 from workers.sim import get_layout, get_track
 
 
@@ -59,8 +59,9 @@ def test_rounds_differ_from_each_other(default_demos):
     assert np.median(V.std(axis=0)) > 1.0  # and speeds vary
 
 
-def test_practice_rounds_are_excluded():
-    expert = default_expert_drives()
+def test_practice_rounds_are_excluded(default_demos):
+    chosen = select_expert(default_demos).driver
+    expert = [d for d in default_demos if d.driver == chosen and not d.practice]
     assert len(expert) == 8 and not any(d.practice for d in expert)
     # A wild practice round does not change a participant's score.
     practice = expert[0].__class__(**{**expert[0].__dict__, "practice": True, "round": 0})

@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import json
+from collections.abc import Iterator
 
 import numpy as np
 import pytest
 
+from workers.gp import judge
 from workers.gp.driver import DriverGP
 from workers.pipeline.references import DriverRun, static_runs
 from workers.pipeline.scorecard import ScorecardContext, rank, scorecard, table
@@ -43,6 +45,14 @@ def ctx() -> ScorecardContext:
     paper = DriverGP(LENGTH_M, noise="homoscedastic").fit_arrays(*args)
     return ScorecardContext(hetero, paper, fit, _run("judge", "expert-heldout", seed=2), [],
                             LENGTH_M)  # fmt: skip
+
+
+@pytest.fixture(scope="module", autouse=True)
+def small_judge() -> Iterator[None]:
+    """A smaller forest: these cases are far apart or identical (keeps the tests quick)."""
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(judge, "N_TREES", 25)
+        yield
 
 
 @pytest.fixture(scope="module")

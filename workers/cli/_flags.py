@@ -184,7 +184,7 @@ def add_place_flags(parser: argparse.ArgumentParser, default: str = "paper, pape
         "--layout-seed",
         type=int,
         default=None,
-        help="seed of a generated layout (alternating, gaussian, clusters)",
+        help="seed of a generated (seeded) layout",
     )
 
 

@@ -217,6 +217,16 @@ def _train_config_adapter() -> Any:
     return TypeAdapter(TrainConfig)
 
 
+def training_option_fields() -> tuple[dataclasses.Field[Any], ...]:
+    """The learner's settings (`TrainConfig`'s fields), for forms that offer them as overrides.
+
+    The API reads them through here: it may import the job parameters, not the learner.
+    """
+    from workers.rl.config import TrainConfig
+
+    return dataclasses.fields(TrainConfig)
+
+
 def checked_overrides(options: dict[str, Any], overrides: dict[str, Any]) -> dict[str, Any]:
     """`overrides` as the learner's config reads them; ValueError naming what is wrong."""
     from pydantic import ValidationError

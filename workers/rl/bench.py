@@ -233,7 +233,8 @@ def run_seed(args: argparse.Namespace, seed: int, out: Path, command: str) -> di
               "best_agent": str(best_agent), "best_point": best, "meta": meta,
               "scorecard": report_rows}  # fmt: skip
     (out / "bench.json").write_text(json.dumps(report, indent=2))
-    return {"seed": seed, **result}
+    return {"seed": seed, "driver": f"agent seed {seed} (deterministic)", "kind": "agent",
+            **result}  # fmt: skip
 
 
 if __name__ == "__main__":
