@@ -14,6 +14,7 @@ from backend.schemas import RunIn
 from backend.studies.seed import seed_demo_study
 from db.engine import Database
 from db.models import Drive, Experiment, Job
+from workers.human.profiles import SESSION_PARTICIPANTS, SESSION_PRACTICE_ROUNDS, SESSION_ROUNDS
 from workers.jobs.params import RunConfig
 
 DEMO_EXPERIMENT = "demo"
@@ -21,9 +22,9 @@ DEMO_EXPERIMENT = "demo"
 
 @dataclass
 class SeedPlan:
-    participants: int = 4
-    rounds: int = 8
-    practice_rounds: int = 2
+    participants: int = SESSION_PARTICIPANTS
+    rounds: int = SESSION_ROUNDS
+    practice_rounds: int = SESSION_PRACTICE_ROUNDS
     total_steps: int = 60_000
     eval_rounds: int = 2
     num_envs: int = 4

@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from workers.human.drive import COLUMNS, SAMPLE_RATE_HZ, Drive
+from workers.human.drive import COLUMNS, SAMPLE_RATE_HZ, Drive, sample_row
 
 MAX_ROUNDS = 20
 MIN_ROUND_LENGTH_M = 30.0
@@ -52,21 +52,6 @@ class RoundEnd:
     reason: str
     drive: Drive
     next_round: int | None  # None: the session is over
-
-
-def _row(info: dict[str, Any], step: int) -> list[float]:
-    return [
-        step / SAMPLE_RATE_HZ,
-        info["s"],
-        info["lap"],
-        info["x"],
-        info["y"],
-        info["heading"],
-        info["D"],
-        info["V"],
-        info["steering"],
-        info["torque"],
-    ]
 
 
 @dataclass
@@ -112,7 +97,7 @@ class DriveSession:
         _, info = self.env.reset()
         self.round = self.next_round
         self._step = 0
-        self._rows = [_row(info, 0)]
+        self._rows = [sample_row(info, 0)]
         self._info = info
         self._running = True
         return self.state()
@@ -125,7 +110,7 @@ class DriveSession:
         _, _, terminated, truncated, info = self.env.step(act)
         self._step += 1
         self._info = info
-        self._rows.append(_row(info, self._step))
+        self._rows.append(sample_row(info, self._step))
         if terminated:
             return self._end(completed=False, reason=str(info["end_reason"]))
         if truncated or info["s"] >= self.round_length_m:

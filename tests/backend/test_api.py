@@ -206,6 +206,10 @@ def test_openapi_docs_and_static_pages(anon: TestClient) -> None:
     assert "/api/runs/{run_id}/metrics" in spec["paths"]
     from backend.app import WEB_DIR
 
+    # Without a session, `/` is the sign-in page: a password input for the admin token.
+    page = anon.get("/")
+    assert page.status_code == 200 and page.headers["content-type"].startswith("text/html")
+    assert 'type="password"' in page.text
     figures = sorted((WEB_DIR / "figures").glob("*.png"))
     if figures:  # the web folder is served as it is, without a token
         r = anon.get(f"/figures/{figures[0].name}")

@@ -28,6 +28,23 @@ COLUMNS: tuple[str, ...] = (
 )
 
 
+def sample_row(info: dict, step: int) -> list[float]:
+    """One sample in `COLUMNS` order from the simulator's step `info`, `step` steps into the
+    round. Every recorder of drives (the synthetic driver, a person in the browser) uses it."""
+    return [
+        step / SAMPLE_RATE_HZ,
+        info["s"],
+        info["lap"],
+        info["x"],
+        info["y"],
+        info["heading"],
+        info["D"],
+        info["V"],
+        info["steering"],
+        info["torque"],
+    ]
+
+
 class DriveSource(StrEnum):
     """Who drove: the names stored with every drive (CSV column `source`, the database)."""
 

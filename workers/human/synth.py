@@ -12,7 +12,7 @@ from functools import cache
 
 import numpy as np
 
-from workers.human.drive import COLUMNS, SAMPLE_RATE_HZ, Drive, DriveSource
+from workers.human.drive import COLUMNS, Drive, DriveSource, sample_row
 from workers.human.driver import SyntheticDriver
 from workers.human.plan import plan_session
 from workers.human.profiles import (
@@ -56,12 +56,12 @@ def record_session(
             "speed_kmh": START_SPEED_FRACTION * float(plan.round_cruise_kmh[0]),
         },
     )
-    rows = [_row(info, 0)]
+    rows = [sample_row(info, 0)]
     step, end_reason = 0, ""
     while True:
         _, _, term, trunc, info = env.step(driver.act(info))
         step += 1
-        rows.append(_row(info, step))
+        rows.append(sample_row(info, step))
         if progress is not None and step % 200 == 0:
             progress(min(info["s"] / (total * t.length_m), 1.0))
         if term or trunc:
@@ -94,21 +94,6 @@ def record_session(
             )
         )
     return drives
-
-
-def _row(info: dict, step: int) -> list[float]:
-    return [
-        step / SAMPLE_RATE_HZ,
-        info["s"],
-        info["lap"],
-        info["x"],
-        info["y"],
-        info["heading"],
-        info["D"],
-        info["V"],
-        info["steering"],
-        info["torque"],
-    ]
 
 
 def synthesize(
