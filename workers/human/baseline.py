@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from workers.human.drive import COLUMNS, Drive
+from workers.human.drive import COLUMNS, Drive, sample_row
 from workers.sim import DrivingEnv, get_layout, get_track
 from workers.sim.car import (
     ACCEL_MAX_MPS2,
@@ -120,8 +120,6 @@ def drive_baseline(
     start_speed_kmh: float = 70.0,
 ) -> list[Drive]:
     """`rounds` rounds from the start line in one go, split into drives at the line."""
-    from workers.human.synth import _row
-
     t = get_track(track)
     lay = get_layout(layout, t, layout_seed)
     ctl = LaneKeeperBaseline(t, lay, params)
@@ -131,12 +129,12 @@ def drive_baseline(
         options={"station_m": 0.0, "track_position_m": RIGHT_LANE_CENTER_M,
                  "speed_kmh": start_speed_kmh},
     )  # fmt: skip
-    rows = [_row(info, 0)]
+    rows = [sample_row(info, 0)]
     step, end_reason = 0, ""
     while True:
         _, _, term, trunc, info = env.step(ctl.act(info))
         step += 1
-        rows.append(_row(info, step))
+        rows.append(sample_row(info, step))
         if term or trunc:
             end_reason = str(info["end_reason"])
             break
