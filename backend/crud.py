@@ -7,7 +7,7 @@ answers as 404, 409 and 422), so the seeding and tests call them outside any req
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 from pydantic import ValidationError
 from sqlalchemy import delete, select
@@ -18,6 +18,16 @@ from backend.schemas import ExperimentPatch, Labels, RunIn
 from db import queue
 from db.models import Drive, Evaluation, Experiment, GPFit, Job, Run, Status, utcnow
 from workers.jobs.params import PARAMS
+
+T = TypeVar("T")
+
+
+def fetch(session: Session, model: type[T], key: Any, what: str, loc: list[str | int]) -> T:
+    """The row of `model` with primary key `key`, or NotFound naming `what` at `loc`."""
+    row = session.get(model, key)
+    if row is None:
+        raise NotFound(what, key, loc)
+    return row
 
 
 def validated_params(kind: str, params: dict[str, Any], loc: list[str | int]) -> dict[str, Any]:
@@ -111,9 +121,7 @@ def create_run(
     if session.get(Experiment, experiment_id) is None:
         raise NotFound("experiment", experiment_id, ["path", "experiment_id"])
     if spec.gp_fit_id is not None:
-        fit = session.get(GPFit, spec.gp_fit_id)
-        if fit is None:
-            raise NotFound("GP fit", spec.gp_fit_id, ["body", "gp_fit_id"])
+        fit = fetch(session, GPFit, spec.gp_fit_id, "GP fit", ["body", "gp_fit_id"])
         if fit.status != Status.SUCCEEDED:
             raise Conflict(
                 f"GP fit {fit.id} is {fit.status}, not fitted: wait for it or name another",
@@ -165,9 +173,7 @@ def _label(row: Run | Experiment, patch: Labels) -> dict[str, Any]:
 
 
 def label_run(session: Session, run_id: int, patch: Labels) -> Run:
-    run = session.get(Run, run_id)
-    if run is None:
-        raise NotFound("run", run_id, ["path", "run_id"])
+    run = fetch(session, Run, run_id, "run", ["path", "run_id"])
     changed = _label(run, patch)
     if changed:
         session.add(queue.run_event(run.id, changed))
@@ -176,9 +182,7 @@ def label_run(session: Session, run_id: int, patch: Labels) -> Run:
 
 
 def label_experiment(session: Session, experiment_id: int, patch: ExperimentPatch) -> Experiment:
-    exp = session.get(Experiment, experiment_id)
-    if exp is None:
-        raise NotFound("experiment", experiment_id, ["path", "experiment_id"])
+    exp = fetch(session, Experiment, experiment_id, "experiment", ["path", "experiment_id"])
     _label(exp, patch)
     if patch.description is not None:
         exp.description = patch.description
@@ -193,9 +197,7 @@ def fits_using(session: Session, drive_ids: set[int]) -> list[int]:
 
 
 def delete_drive(session: Session, drive_id: int) -> None:
-    drive = session.get(Drive, drive_id)
-    if drive is None:
-        raise NotFound("drive", drive_id, ["path", "drive_id"])
+    drive = fetch(session, Drive, drive_id, "drive", ["path", "drive_id"])
     users = fits_using(session, {drive_id})
     if users:
         raise Conflict(
@@ -224,9 +226,7 @@ def _stop_jobs_of(session: Session, run: Run) -> None:
 def delete_run(session: Session, run_id: int, artifact_dir: Path) -> list[Path]:
     """The run, its metrics, checkpoints, evaluations and the agent's drives and GP fits
     from them; returns the folders to remove once this transaction has committed."""
-    run = session.get(Run, run_id)
-    if run is None:
-        raise NotFound("run", run_id, ["path", "run_id"])
+    run = fetch(session, Run, run_id, "run", ["path", "run_id"])
     _stop_jobs_of(session, run)
     drive_ids = set(session.scalars(select(Drive.id).where(Drive.run_id == run_id)))
     agent_fits = {
@@ -254,9 +254,7 @@ def delete_run(session: Session, run_id: int, artifact_dir: Path) -> list[Path]:
 
 
 def delete_experiment(session: Session, experiment_id: int, artifact_dir: Path) -> list[Path]:
-    exp = session.get(Experiment, experiment_id)
-    if exp is None:
-        raise NotFound("experiment", experiment_id, ["path", "experiment_id"])
+    exp = fetch(session, Experiment, experiment_id, "experiment", ["path", "experiment_id"])
     folders: list[Path] = []
     run_ids = session.scalars(select(Run.id).where(Run.experiment_id == experiment_id)).all()
     for run_id in run_ids:

@@ -6,7 +6,7 @@ from datetime import datetime
 from typing import Annotated, Any, Generic, Literal, TypeVar
 
 from fastapi import Path
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, create_model
 
 from db.models import Status
 from workers.jobs.params import (
@@ -225,14 +225,18 @@ class CheckpointOut(Out):
     created_at: datetime
 
 
-class EvaluationIn(In):
-    checkpoint_step: int | None = Field(None, ge=0, le=MAX_ID)
-    rounds: int = Field(7, ge=1, le=50)
-    mode: Literal["deterministic", "stochastic"] = "deterministic"
-    track: str | None = Field(None, max_length=64)
-    layout: str | None = Field(None, max_length=64)
-    layout_seed: int | None = Field(None, ge=0, le=2**31 - 1)
-    seed: int = Field(0, ge=0, le=2**31 - 1)
+# The evaluation job's parameters but the run, which the URL names: one owner of the
+# fields, their bounds and defaults (workers.jobs.params); the job's own checks run when
+# the route queues it (crud.create_job), so a bad track is a 422 naming the field.
+EvaluationIn = create_model(
+    "EvaluationIn",
+    __base__=In,
+    **{
+        name: (info.annotation, info)
+        for name, info in EvaluateParams.model_fields.items()
+        if name != "run_id"
+    },
+)
 
 
 class EvaluationOut(Out):

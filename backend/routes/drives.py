@@ -10,8 +10,9 @@ from fastapi.responses import JSONResponse, Response
 from sqlalchemy import select
 
 from backend import crud
+from backend.crud import fetch
 from backend.deps import SessionDep, TxDep
-from backend.errors import field_error, not_found, responses
+from backend.errors import field_error, responses
 from backend.pagination import Limit, Offset, page
 from backend.schemas import DriveOut, DriverOut, DriveSamples, ImportResult, Page, PathId
 from db.models import Drive, Driver, Layout, Track
@@ -48,10 +49,7 @@ def _out(row: tuple) -> DriveOut:
 
 
 def _get(session: SessionDep, drive_id: int) -> Drive:
-    drive = session.get(Drive, drive_id)
-    if drive is None:
-        raise not_found("drive", drive_id, ["path", "drive_id"])
-    return drive
+    return fetch(session, Drive, drive_id, "drive", ["path", "drive_id"])
 
 
 @router.get("/drivers", response_model=Page[DriverOut])
@@ -72,9 +70,7 @@ def list_drivers(
 
 @router.get("/drivers/{driver_id}", response_model=DriverOut)
 def get_driver(session: SessionDep, driver_id: PathId) -> DriverOut:
-    driver = session.get(Driver, driver_id)
-    if driver is None:
-        raise not_found("driver", driver_id, ["path", "driver_id"])
+    driver = fetch(session, Driver, driver_id, "driver", ["path", "driver_id"])
     return DriverOut.model_validate(driver)
 
 

@@ -9,6 +9,7 @@ from fastapi.responses import FileResponse, Response
 from sqlalchemy import select
 
 from backend import crud, metrics_read, runs_read
+from backend.crud import fetch
 from backend.deps import SessionDep, TxDep
 from backend.errors import not_found, responses
 from backend.pagination import Limit, Offset, page
@@ -40,17 +41,11 @@ NOT_MODIFIED = {304: {"description": "unchanged since the ETag sent in If-None-M
 
 
 def _run(session: SessionDep, run_id: int) -> Run:
-    run = session.get(Run, run_id)
-    if run is None:
-        raise not_found("run", run_id, ["path", "run_id"])
-    return run
+    return fetch(session, Run, run_id, "run", ["path", "run_id"])
 
 
 def _experiment(session: SessionDep, experiment_id: int) -> Experiment:
-    exp = session.get(Experiment, experiment_id)
-    if exp is None:
-        raise not_found("experiment", experiment_id, ["path", "experiment_id"])
-    return exp
+    return fetch(session, Experiment, experiment_id, "experiment", ["path", "experiment_id"])
 
 
 def _remove(folders: list[FsPath]) -> None:
@@ -282,9 +277,7 @@ def run_checkpoints(session: SessionDep, run_id: PathId) -> list[CheckpointOut]:
 def download_checkpoint(
     request: Request, session: SessionDep, checkpoint_id: PathId
 ) -> FileResponse:
-    ck = session.get(Checkpoint, checkpoint_id)
-    if ck is None:
-        raise not_found("checkpoint", checkpoint_id, ["path", "checkpoint_id"])
+    ck = fetch(session, Checkpoint, checkpoint_id, "checkpoint", ["path", "checkpoint_id"])
     root: FsPath = request.app.state.db.artifact_dir.resolve()
     path = (root / ck.path).resolve()
     # The row names a file inside the artifact folder, never anywhere else.
@@ -345,7 +338,5 @@ def list_evaluations(
 
 @router.get("/evaluations/{evaluation_id}", response_model=EvaluationOut)
 def get_evaluation(session: SessionDep, evaluation_id: PathId) -> EvaluationOut:
-    ev = session.get(Evaluation, evaluation_id)
-    if ev is None:
-        raise not_found("evaluation", evaluation_id, ["path", "evaluation_id"])
+    ev = fetch(session, Evaluation, evaluation_id, "evaluation", ["path", "evaluation_id"])
     return EvaluationOut.model_validate(ev)

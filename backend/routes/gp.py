@@ -7,9 +7,9 @@ import numpy as np
 from fastapi import APIRouter, Query, Response
 from sqlalchemy import select
 
-from backend.crud import create_job, product_of
+from backend.crud import create_job, fetch, product_of
 from backend.deps import SessionDep, TxDep
-from backend.errors import conflict, not_found, responses
+from backend.errors import conflict, responses
 from backend.pagination import Limit, Offset, page
 from backend.schemas import MAX_ID, Band, GPBands, GPFitOut, GPSamples, Page, PathId
 from db.models import GPFit, Status
@@ -27,10 +27,7 @@ def _models(fit_id: int, d_blob: bytes, v_blob: bytes) -> tuple[object, object]:
 
 
 def _get(session: SessionDep, fit_id: int) -> GPFit:
-    fit = session.get(GPFit, fit_id)
-    if fit is None:
-        raise not_found("GP fit", fit_id, ["path", "fit_id"])
-    return fit
+    return fetch(session, GPFit, fit_id, "GP fit", ["path", "fit_id"])
 
 
 def _fitted(session: SessionDep, fit_id: int) -> tuple[GPFit, object, object]:

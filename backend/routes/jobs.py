@@ -5,9 +5,9 @@ from typing import Annotated
 from fastapi import APIRouter, Query
 from sqlalchemy import select
 
-from backend.crud import create_job
+from backend.crud import create_job, fetch
 from backend.deps import SessionDep, TxDep
-from backend.errors import not_found, responses
+from backend.errors import responses
 from backend.pagination import Limit, Offset, page
 from backend.schemas import MAX_ID, AttemptLog, JobIn, JobLogs, JobOut, Page, PathId
 from db import queue
@@ -17,10 +17,7 @@ router = APIRouter(tags=["jobs"])
 
 
 def _job(session: SessionDep, job_id: int) -> Job:
-    job = session.get(Job, job_id)
-    if job is None:
-        raise not_found("job", job_id, ["path", "job_id"])
-    return job
+    return fetch(session, Job, job_id, "job", ["path", "job_id"])
 
 
 @router.get("/jobs", response_model=Page[JobOut])

@@ -45,3 +45,15 @@ def test_no_gp_comparison_without_the_human_gp_or_two_rounds() -> None:
              "V": np.zeros(10)}  # fmt: skip
     assert compare_with_human(trace, np.zeros(10, dtype=int), {"human_gp": b"x"}) == (None, None)
     assert compare_with_human(trace, np.arange(10) // 5, {}) == (None, None)
+
+
+def test_cache_folder_is_in_the_stores_home(monkeypatch, tmp_path) -> None:
+    from db.engine import DEFAULT_HOME, StoreSettings
+    from workers.pipeline.cache import DEFAULT_HOME as PIPELINE_HOME
+    from workers.pipeline.cache import cache_dir
+
+    assert Path(PIPELINE_HOME) == DEFAULT_HOME
+    monkeypatch.setenv("DRIVELAB_HOME", str(tmp_path))
+    assert cache_dir("scorecard") == StoreSettings().home_dir / "cache" / "scorecard"
+    monkeypatch.delenv("DRIVELAB_HOME")
+    assert cache_dir("x").parent.parent == StoreSettings().home_dir

@@ -20,8 +20,6 @@ import workers.cli as cli_pkg
 from workers.cli import _flags
 from workers.errors import UserError
 
-CLIError = UserError  # the name the command modules raise
-
 
 def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
     """The whole parser; with `argv`, commands other than the one named there may leave

@@ -62,18 +62,18 @@ def _serve(args: argparse.Namespace) -> int:
     from backend.server import APIProcesses, Server
     from backend.settings import Settings
     from db import default_url
-    from workers.cli.main import CLIError
+    from workers.errors import UserError
     from workers.runner.local import WorkerPool
 
     if args.workers < 0:
-        raise CLIError("--workers must be 0 or more")
+        raise UserError("--workers must be 0 or more")
     if args.api_processes < 1:
-        raise CLIError("--api-processes must be 1 or more")
+        raise UserError("--api-processes must be 1 or more")
     if not 0 < args.port < 65536:
-        raise CLIError("--port must be between 1 and 65535")
+        raise UserError("--port must be between 1 and 65535")
     scene_port = args.port + 1 if args.scene_port is None else args.scene_port
     if not 0 <= scene_port < 65536 or scene_port == args.port:
-        raise CLIError("--scene-port must be between 1 and 65535 and not the API port (0: none)")
+        raise UserError("--scene-port must be between 1 and 65535 and not the API port (0: none)")
     url = args.db or default_url()
     settings = Settings(db_url=url)
     app = create_app(settings)
@@ -117,7 +117,7 @@ def _serve(args: argparse.Namespace) -> int:
     except KeyboardInterrupt:
         pass  # Ctrl-C: the shutdown below is the clean part
     except OSError as exc:
-        raise CLIError(f"cannot serve on {args.host}:{args.port}: {exc.strerror}") from None
+        raise UserError(f"cannot serve on {args.host}:{args.port}: {exc.strerror}") from None
     finally:
         if api is not None:
             api.stop()

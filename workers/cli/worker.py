@@ -38,11 +38,11 @@ def register(subparsers: Any) -> None:
 
 def _run(args: argparse.Namespace) -> int:
     from db import default_url, open_database
-    from workers.cli.main import CLIError
+    from workers.errors import UserError
     from workers.runner.local import WorkerPool, WorkerSettings
 
     if args.workers < 1:
-        raise CLIError("--workers must be at least 1")
+        raise UserError("--workers must be at least 1")
     url = args.db or default_url()
     open_database(url).dispose()  # migrate once here, not in every worker
     settings = WorkerSettings(stale_after_s=args.stale_after, exit_when_idle=args.exit_when_idle)

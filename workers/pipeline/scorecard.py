@@ -25,13 +25,13 @@ from __future__ import annotations
 
 import json
 import math
-import os
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from workers.pipeline.cache import cache_dir as cache_folder
 from workers.pipeline.references import DriverRun, ReferenceSet, static_runs
 
 CACHE_VERSION = 2
@@ -42,11 +42,6 @@ ROW_KEYS = (
     "V_var_ratio_in_range", "D_kl", "V_kl", "D_w2", "V_w2", "c2st_accuracy", "c2st_ci95",
     "c2st_channels", "score", "synthetic",
 )  # fmt: skip
-
-
-def default_cache_dir() -> Path:
-    home = os.environ.get("DRIVELAB_HOME") or str(Path.home() / ".drivelab")
-    return Path(home) / "cache" / "scorecard"
 
 
 @dataclass
@@ -168,7 +163,7 @@ def reference_context(
     """The expert fits and the reference rows, from the cache or computed (and cached)."""
     from workers.gp.driver import DriverGP
 
-    folder = Path(cache_dir) if cache_dir is not None else default_cache_dir()
+    folder = Path(cache_dir) if cache_dir is not None else cache_folder("scorecard")
     key = _cache_key(track, layout, layout_seed, expert_seed, rounds)
     target = folder / key
     if (target / "rows.json").is_file():
