@@ -131,3 +131,25 @@ def test_rays_aimed_at_every_joint_point_of_an_edge_stop_there():
         if out[k] > dist + 1e-6:
             bad.append(f"{name} s={s0:.1f}: {out[k]:.3f} m, the joint is {dist:.3f} m away")
     assert not bad, "\n".join(bad)
+
+
+def test_a_longer_sensor_range_sees_a_barricade_the_paper_range_does_not() -> None:
+    """The field-of-view test (paper Fig 11) needs rays and obstacle distances beyond 300 m."""
+    from workers.sim.core import SimCore, StartState
+    from workers.sim.observation import OBS_SIZE
+
+    short = SimCore(1, sensor_range_m=RANGE_M)
+    long = SimCore(1, sensor_range_m=2 * RANGE_M)
+    first = float(np.min(short.layout.stations_m[short.layout.track_positions_m > 0]))
+    station = first - 450.0  # between the two ranges from the first right-lane barricade
+    start = StartState(np.array([station]), np.array([3.0]), np.array([60.0]), np.zeros(1))
+    for core in (short, long):
+        core.reset(np.array([0]), start, np.random.default_rng(0))
+    front_r = OBS_SIZE - 4  # o[7]: distance to the next right-lane barricade / range
+    assert short.obs[0, front_r] == 1.0  # nothing within 300 m
+    assert long.obs[0, front_r] * 2 * RANGE_M == pytest.approx(450.0, abs=2.0)
+    seen = short.rays[0] < 1.0  # rays that hit something within 300 m read the same metres
+    assert seen.any()
+    np.testing.assert_allclose(long.rays[0][seen] * 2 * RANGE_M, short.rays[0][seen] * RANGE_M)
+    with pytest.raises(ValueError, match="sensor_range_m"):
+        SimCore(1, sensor_range_m=5.0)

@@ -22,7 +22,13 @@ from workers.sim.observation import (
     observe_serial,
 )
 from workers.sim.reward import RewardFn, StepBatch
-from workers.sim.sensor import NUM_RAYS, RAY_OFFSETS_RAD, SensorGeometry
+from workers.sim.sensor import (
+    MAX_SENSOR_RANGE_M,
+    NUM_RAYS,
+    RANGE_M,
+    RAY_OFFSETS_RAD,
+    SensorGeometry,
+)
 from workers.sim.track import HALF_ROAD_M, RIGHT_LANE_CENTER_M, Track
 from workers.sim.tracks import get_track
 
@@ -81,6 +87,7 @@ class SimCore:
         reward_fn: RewardFn | None = None,
         max_rounds: int = 2,
         sensor: str = "analytic",
+        sensor_range_m: float = RANGE_M,
     ) -> None:
         if num_cars < 1:
             raise ValueError(f"num_cars must be at least 1, got {num_cars}")
@@ -88,6 +95,12 @@ class SimCore:
             raise ValueError(f"max_rounds must be at least 1, got {max_rounds}")
         if sensor not in ("analytic", "pymunk"):
             raise ValueError(f"unknown sensor {sensor!r}; choose 'analytic' or 'pymunk'")
+        if not 10.0 <= sensor_range_m <= MAX_SENSOR_RANGE_M:
+            raise ValueError(
+                f"sensor_range_m must be within 10-{MAX_SENSOR_RANGE_M:.0f} m, got {sensor_range_m}"
+            )
+        if sensor == "pymunk" and sensor_range_m != RANGE_M:
+            raise ValueError(f"the pymunk reference sensor reads {RANGE_M:.0f} m only")
         self.track = get_track(track) if isinstance(track, str) else track
         self.layout = (
             get_layout(layout, self.track, layout_seed) if isinstance(layout, str) else layout
@@ -96,6 +109,7 @@ class SimCore:
         self.reward_fn = reward_fn
         self.max_rounds = max_rounds
         self.sensor = sensor
+        self.sensor_range_m = float(sensor_range_m)
         self.geometry = SensorGeometry.build(self.track, self.layout)
         self._cos_off = np.cos(RAY_OFFSETS_RAD)
         self._sin_off = np.sin(RAY_OFFSETS_RAD)
@@ -235,6 +249,7 @@ class SimCore:
             self.geometry.arcs,
             self._cos_off,
             self._sin_off,
+            self.sensor_range_m,
             station,
             track_pos,
             rel,
@@ -246,7 +261,7 @@ class SimCore:
 
     def _observe_reference(self, mask: np.ndarray) -> None:
         """The benchmark's baseline: the same state, with one pymunk query per ray."""
-        from workers.sim.sensor import RANGE_M, cast_rays_reference
+        from workers.sim.sensor import cast_rays_reference
 
         saved = self.geometry
         # Kinematic observation without rays, then the rays from pymunk.

@@ -23,7 +23,7 @@ import numba as nb
 import numpy as np
 
 from workers.sim.car import MAX_SPEED_KMH
-from workers.sim.sensor import NUM_RAYS, RANGE_M, cast_rays
+from workers.sim.sensor import NUM_RAYS, cast_rays
 from workers.sim.track import HALF_ROAD_M, LANE_WIDTH_M, project_point
 
 OBS_SIZE = 11
@@ -65,6 +65,7 @@ def _observe_one(
     arcs: np.ndarray,
     cos_off: np.ndarray,
     sin_off: np.ndarray,
+    range_m: float,
     station: np.ndarray,
     track_pos: np.ndarray,
     rel_heading: np.ndarray,
@@ -74,7 +75,7 @@ def _observe_one(
     s, d, road_h, _ = project_point(table, x[n], y[n])
     rel = (h[n] - road_h + np.pi) % (2.0 * np.pi) - np.pi
     station[n], track_pos[n], rel_heading[n] = s, d, rel
-    front_r = front_l = back_r = back_l = RANGE_M
+    front_r = front_l = back_r = back_l = range_m
     for j in range(obs_stations.shape[0]):
         ahead = (obs_stations[j] - s) % length_m
         behind = length_m - ahead
@@ -93,39 +94,41 @@ def _observe_one(
     half_lane = LANE_WIDTH_M / 2
     o[5] = min(max((d - half_lane) / LANE_OFFSET_SCALE_M, -1.0), 1.0 / 3.0)
     o[6] = min(max((d + half_lane) / LANE_OFFSET_SCALE_M, -1.0 / 3.0), 1.0)
-    o[7] = front_r / RANGE_M
-    o[8] = front_l / RANGE_M
-    o[9] = back_r / RANGE_M
-    o[10] = back_l / RANGE_M
+    o[7] = front_r / range_m
+    o[8] = front_l / range_m
+    o[9] = back_r / range_m
+    o[10] = back_l / range_m
     r = rays[n]
     if abs(d) > HALF_ROAD_M:
         for k in range(r.shape[0]):
             r[k] = -1.0
     else:
-        cast_rays(x[n], y[n], h[n], segments, arcs, cos_off, sin_off, RANGE_M, r)
+        cast_rays(x[n], y[n], h[n], segments, arcs, cos_off, sin_off, range_m, r)
         for k in range(r.shape[0]):
-            r[k] /= RANGE_M
+            r[k] /= range_m
 
 
 @nb.njit(cache=True)
 def observe_serial(
     table, length_m, x, y, h, v, steer, torque, obs_stations, obs_positions, segments, arcs,
-    cos_off, sin_off, station, track_pos, rel_heading, obs, rays,
+    cos_off, sin_off, range_m, station, track_pos, rel_heading, obs, rays,
 ):  # fmt: skip
     for n in range(x.shape[0]):
         _observe_one(
             n, table, length_m, x, y, h, v, steer, torque, obs_stations, obs_positions,
-            segments, arcs, cos_off, sin_off, station, track_pos, rel_heading, obs, rays,
+            segments, arcs, cos_off, sin_off, range_m, station, track_pos, rel_heading, obs,
+            rays,
         )  # fmt: skip
 
 
 @nb.njit(cache=True, parallel=True)
 def observe_parallel(
     table, length_m, x, y, h, v, steer, torque, obs_stations, obs_positions, segments, arcs,
-    cos_off, sin_off, station, track_pos, rel_heading, obs, rays,
+    cos_off, sin_off, range_m, station, track_pos, rel_heading, obs, rays,
 ):  # fmt: skip
     for n in nb.prange(x.shape[0]):
         _observe_one(
             n, table, length_m, x, y, h, v, steer, torque, obs_stations, obs_positions,
-            segments, arcs, cos_off, sin_off, station, track_pos, rel_heading, obs, rays,
+            segments, arcs, cos_off, sin_off, range_m, station, track_pos, rel_heading, obs,
+            rays,
         )  # fmt: skip

@@ -30,7 +30,9 @@ from workers.sim.track import (
 
 NUM_RAYS = 288
 RAY_STEP_DEG = 360.0 / NUM_RAYS  # 1.25°
-RANGE_M = 300.0
+RANGE_M = 300.0  # the paper's field of view (the default)
+# Longer ranges test the paper's field-of-view hypothesis (Fig 11): SimCore(sensor_range_m=...).
+MAX_SENSOR_RANGE_M = 2000.0
 RAY_OFFSETS_RAD = np.deg2rad(np.arange(NUM_RAYS) * RAY_STEP_DEG)  # 0 = straight ahead, CCW
 # Two edge primitives share their end point at a piece joint, and rounding can put a hit
 # there a hair outside both: each primitive reaches this far past its ends (m).
