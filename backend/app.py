@@ -18,6 +18,7 @@ from backend.auth import MIN_TOKEN_CHARS, load_or_create_token, require_admin
 from backend.response_cache import VersionedCache
 from backend.routes import dashboard, drives, events, experiments_runs, gp, health, jobs, tracks
 from backend.routes import drive as drive_routes
+from backend.routes import reports as report_routes
 from backend.routes import scene as scene_routes
 from backend.routes import session as session_routes
 from backend.routes import studies as study_routes
@@ -104,6 +105,11 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     )
     # The public voting page and its API: no token, its own cookie (backend/routes/vote.py).
     app.include_router(vote_routes.router)
+    app.include_router(
+        report_routes.router,
+        dependencies=[Depends(require_admin)],
+        responses=errors.responses(401, 403),
+    )  # drivelab reproduce
     # The dashboard's pages and libraries: keep this last, after every other route.
     static.install(app)
     return app

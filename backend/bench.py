@@ -75,9 +75,23 @@ class _Conn:
         self.writer: asyncio.StreamWriter | None = None
 
     async def get(self, path: str) -> tuple[int, bytes]:
+        reused = self.writer is not None
+        try:
+            return await self._get(path)
+        except (asyncio.IncompleteReadError, ConnectionError):
+            if not reused:
+                raise
+            # The server closed the idle keep-alive connection (uvicorn does after 5 s; a
+            # loaded server's warm-up of 50 clients can take longer): reconnect, once, as
+            # an HTTP client does.
+            self.close()
+            self.writer = None
+            return await self._get(path)
+
+    async def _get(self, path: str) -> tuple[int, bytes]:
         if self.writer is None:
             self.reader, self.writer = await asyncio.open_connection(HOST, self.port)
-        assert self.reader is not None
+        assert self.reader is not None and self.writer is not None
         self.writer.write(
             f"GET {path} HTTP/1.1\r\nHost: {HOST}\r\nAuthorization: Bearer {TOKEN}\r\n\r\n".encode()
         )
@@ -153,7 +167,6 @@ async def _load(
     latencies: list[float] = []
     errors = 0
     remaining = requests
-    deadline = time.perf_counter() + max_s
     paths = ["/api/runs?limit=50", f"/api/runs/{run_id}/metrics"]
 
     warm = _Conn(port)
@@ -173,6 +186,9 @@ async def _load(
     for k, conn in enumerate(conns):
         await conn.get(paths[k % 2])
     start = asyncio.Event()
+    # The time limit starts with the timed requests: counted from before the warm-up, a
+    # slow server (the baseline's, with no cache) could spend it all on untimed requests.
+    deadline = float("inf")
 
     async def one_client(k: int) -> None:
         nonlocal remaining, errors
@@ -193,6 +209,7 @@ async def _load(
     tasks = [asyncio.ensure_future(one_client(k)) for k in range(clients)]
     await asyncio.sleep(0)
     t0 = time.perf_counter()
+    deadline = t0 + max_s
     start.set()
     await asyncio.gather(*tasks)
     return latencies, time.perf_counter() - t0, errors, points
@@ -318,9 +335,9 @@ class _Phase:
 
     @property
     def rps(self) -> float:
-        return len(self.latencies_ms) / self.wall_s
+        return len(self.latencies_ms) / self.wall_s if self.wall_s > 0 else 0.0
 
-    def pct(self, q: float) -> float:
+    def pct(self, q: float) -> float | None:
         return _pct(self.latencies_ms, q)
 
 
@@ -401,21 +418,8 @@ def main(argv: list[str] | None = None) -> int:
             args.requests = args.baseline_requests
             base = _phase(url, run_id, args, cache_entries=0, sse=False, first_step=2 * 10**8)
         parts = _parts(url, run_id, args.metric_names)
+    result = _result(main_, base, args.clients, args.api_processes)
     delays = main_.sse_delays
-    result: dict[str, Any] = {
-        "rps": round(main_.rps, 1),
-        "p50_ms": round(main_.pct(50), 2),
-        "p99_ms": round(main_.pct(99), 2),
-        "sse_delay_s": round(max(delays), 4) if delays else None,
-        "sse_delay_median_s": round(statistics.median(delays), 4) if delays else None,
-        "requests": len(main_.latencies_ms),
-        "errors": main_.errors,
-        "clients": args.clients,
-        "api_processes": args.api_processes,
-        "metric_points_per_read": main_.points,
-        "writes_during_load": main_.writes,
-        "mix": "GET /api/runs?limit=50 | GET /api/runs/{id}/metrics, alternating",
-    }
     print(
         f"{len(main_.latencies_ms)} requests in {main_.wall_s:.1f} s by {args.clients} clients; "
         f"{main_.points} metric points per read; {main_.writes} training updates written "
@@ -423,16 +427,9 @@ def main(argv: list[str] | None = None) -> int:
         file=sys.stderr,
     )
     if base is not None:
-        result |= {
-            "baseline_rps": round(base.rps, 1),
-            "baseline_p50_ms": round(base.pct(50), 2),
-            "baseline_p99_ms": round(base.pct(99), 2),
-            "rps_vs_baseline": round(main_.rps / base.rps, 2),
-            "baseline": "the same server and load with the response cache off",
-        }
         print(
-            f"baseline (response cache off): {base.rps:.0f} rps, p50 {base.pct(50):.0f} ms, "
-            f"p99 {base.pct(99):.0f} ms; with the cache {main_.rps / base.rps:.1f}x the rps",
+            f"baseline (response cache off): {base.rps:.0f} rps, p50 {_ms(base.pct(50))} ms, "
+            f"p99 {_ms(base.pct(99))} ms; with the cache {result['rps_vs_baseline']}x the rps",
             file=sys.stderr,
         )
     result |= parts
@@ -445,7 +442,48 @@ def main(argv: list[str] | None = None) -> int:
     )
     print(json.dumps(result))
     errors = main_.errors + (base.errors if base is not None else 0)
-    return 0 if errors == 0 and delays else 1
+    timed = bool(main_.latencies_ms) and (base is None or bool(base.latencies_ms))
+    if not timed:
+        print("no timed request finished within --max-seconds: raise it", file=sys.stderr)
+    return 0 if errors == 0 and delays and timed else 1
+
+
+def _round(value: float | None, digits: int) -> float | None:
+    return None if value is None else round(value, digits)
+
+
+def _ms(value: float | None) -> str:
+    return "-" if value is None else f"{value:.0f}"
+
+
+def _result(main_: _Phase, base: _Phase | None, clients: int, processes: int) -> dict[str, Any]:
+    """The JSON figures of the load phases. A phase with no timed request (its time limit
+    too short for the server) has no percentiles and no ratio: None, not a crash."""
+    delays = main_.sse_delays
+    result: dict[str, Any] = {
+        "rps": round(main_.rps, 1),
+        "p50_ms": _round(main_.pct(50), 2),
+        "p99_ms": _round(main_.pct(99), 2),
+        "sse_delay_s": round(max(delays), 4) if delays else None,
+        "sse_delay_median_s": round(statistics.median(delays), 4) if delays else None,
+        "requests": len(main_.latencies_ms),
+        "errors": main_.errors,
+        "clients": clients,
+        "api_processes": processes,
+        "metric_points_per_read": main_.points,
+        "writes_during_load": main_.writes,
+        "mix": "GET /api/runs?limit=50 | GET /api/runs/{id}/metrics, alternating",
+    }
+    if base is not None:
+        result |= {
+            "baseline_rps": round(base.rps, 1),
+            "baseline_p50_ms": _round(base.pct(50), 2),
+            "baseline_p99_ms": _round(base.pct(99), 2),
+            "baseline_requests": len(base.latencies_ms),
+            "rps_vs_baseline": round(main_.rps / base.rps, 2) if base.rps > 0 else None,
+            "baseline": "the same server and load with the response cache off",
+        }
+    return result
 
 
 def _wait_up(base: str) -> None:
@@ -461,9 +499,9 @@ def _wait_up(base: str) -> None:
     raise RuntimeError("the server did not answer /api/health")
 
 
-def _pct(sorted_values: list[float], q: float) -> float:
+def _pct(sorted_values: list[float], q: float) -> float | None:
     if not sorted_values:
-        return float("nan")
+        return None
     k = min(len(sorted_values) - 1, max(0, round(q / 100 * (len(sorted_values) - 1))))
     return sorted_values[k]
 

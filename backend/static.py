@@ -1,5 +1,7 @@
 """The dashboard's files: pages at `/<name>`, `/js/...`, `/css/...`, `/figures/...`, and the
-npm libraries of `web/package.json` at `/lib/<package>/...` (from `web/node_modules/`).
+npm libraries of `web/package.json` at `/lib/<package>/...` (from `web/node_modules/`), only
+the folders the pages load (`LIBRARY_FOLDERS`): a package's examples and docs hold code and
+links (CDN URLs among them) that no page should be able to load.
 
 Installed after every other route, so `/api/...`, `/docs`, `/ws/...` and `/vote/...` win.
 The files hold no secrets: every API call a page makes needs the session cookie.
@@ -20,6 +22,9 @@ from backend.session import SESSION_COOKIE
 WEB_DIR = Path(__file__).resolve().parents[1] / "web"
 PAGE_NAME = re.compile(r"^[a-z0-9][a-z0-9_-]{0,63}$")
 FOLDERS = ("js", "css", "figures")
+# The folders of each npm package that pages load; anything else in node_modules is a 404.
+# three: build/three.module.js (it imports ./three.core.js); uplot: dist/ (the ES module, CSS).
+LIBRARY_FOLDERS: dict[str, tuple[str, ...]] = {"three": ("build",), "uplot": ("dist",)}
 SIGNED_IN_HOME = "/overview"
 MEDIA_TYPES = {
     ".js": "text/javascript",
@@ -81,7 +86,10 @@ def install(app: FastAPI, web_dir: Path = WEB_DIR) -> None:
     async def library(package: str, path: str) -> FileResponse:
         if package not in packages:
             raise _not_found(f"no library {package}")
-        return _file(web_dir / "node_modules" / package, path)
+        folder, _, rest = path.partition("/")
+        if folder not in LIBRARY_FOLDERS.get(package, ()) or not rest:
+            raise _not_found(f"no file {path} of {package}")
+        return _file(web_dir / "node_modules" / package / folder, rest)
 
     for folder in FOLDERS:
 

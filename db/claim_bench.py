@@ -62,8 +62,12 @@ def run(url: str, workers: int = DEFAULT_WORKERS, jobs: int = DEFAULT_JOBS) -> d
             if s.scalar(select(func.count()).select_from(Job)):
                 raise SystemExit(f"the database at {url} already has jobs: give an empty one")
         with db.write() as s:
-            enqueued = [queue.enqueue(s, "noop", {}).id for _ in range(jobs)]
-        ctx = multiprocessing.get_context("spawn")
+            enqueued = [job.id for job in queue.enqueue_many(s, "noop", [{}] * jobs)]
+        # Fresh processes (no inherited connections), forked from a server that imported
+        # this module once: 8 spawned interpreters each importing SQLAlchemy and the models
+        # cost more than the claims on a small machine (and are not what is measured).
+        ctx = multiprocessing.get_context("forkserver")
+        ctx.set_forkserver_preload(["db.queue"])
         ready = ctx.Barrier(workers + 1)
         results = ctx.Queue()
         procs = [

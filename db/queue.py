@@ -68,20 +68,28 @@ def job_event(job: Job, **extra: Any) -> Event:
     return Event(topic="job", job_id=job.id, run_id=job.run_id, data=data)
 
 
-def _emit(session: Session, job_id: int) -> None:
+def _emit(session: Session, job_id: int) -> Job | None:
+    """A `job` event with the job as it is now; the job, fresh (for `_sync_run_status`)."""
     job = session.get(Job, job_id, populate_existing=True)
     if job is not None:
         session.add(job_event(job))
+    return job
 
 
-def _sync_run_status(session: Session, job_id: int) -> None:
+def _emit_and_sync(session: Session, job_id: int) -> None:
+    # One read of the job for both: on a server database each read is a round trip, and a
+    # claim and a finish are a handful of them.
+    _sync_run_status(session, job_id, _emit(session, job_id))
+
+
+def _sync_run_status(session: Session, job_id: int, fresh: Job | None = None) -> None:
     """A training run's status follows its job's (one run, one training job).
 
     Every change of a job's status goes through here, whichever path made it (a finish, a
     cancel, a requeue after a missed heartbeat, a dead worker), so a run never stays
     "running" behind a queued or failed job.
     """
-    job = session.get(Job, job_id, populate_existing=True)
+    job = fresh if fresh is not None else session.get(Job, job_id, populate_existing=True)
     if job is None:
         return
     if job.kind in PRODUCT_KINDS:
@@ -137,7 +145,31 @@ def enqueue(
     run_id: int | None = None,
 ) -> Job:
     """Add a job inside the caller's transaction (so it commits with whatever it belongs to)."""
-    job = Job(
+    job = enqueue_row(
+        kind,
+        params,
+        priority=priority,
+        max_attempts=max_attempts,
+        after_job_id=after_job_id,
+        run_id=run_id,
+    )
+    session.add(job)
+    session.flush()
+    session.add(job_event(job))
+    return job
+
+
+def enqueue_row(
+    kind: str,
+    params: dict[str, Any],
+    *,
+    priority: int = 0,
+    max_attempts: int = DEFAULT_MAX_ATTEMPTS,
+    after_job_id: int | None = None,
+    run_id: int | None = None,
+) -> Job:
+    """A new queued job (not yet added to a session)."""
+    return Job(
         kind=kind,
         params=params,
         priority=priority,
@@ -153,18 +185,25 @@ def enqueue(
         log_tail="",
         result={},
     )
-    session.add(job)
+
+
+def enqueue_many(session: Session, kind: str, params: Sequence[dict[str, Any]]) -> list[Job]:
+    """`enqueue` of one kind for each of `params`, in one flush: the jobs' INSERT goes out
+    in batches (one round trip per batch on a server database, not one per job)."""
+    jobs = [enqueue_row(kind, p) for p in params]
+    session.add_all(jobs)
     session.flush()
-    session.add(job_event(job))
-    return job
+    session.add_all([job_event(job) for job in jobs])
+    return jobs
 
 
 def claim(db: Database, worker_id: str, kinds: Sequence[str] | None = None) -> Claimed | None:
     """Take the next runnable job, or None. One UPDATE ... RETURNING: atomic everywhere.
 
     On SQLite the write transaction holds the database lock from BEGIN, so two claimers
-    serialise; elsewhere the `status = 'queued'` re-check in the UPDATE makes a lost race
-    return no row, and we try the next candidate.
+    serialise; on PostgreSQL the pick locks its row and skips rows locked by other claimers
+    (`FOR UPDATE SKIP LOCKED`), and the `status = 'queued'` re-check in the UPDATE makes any
+    other lost race return no row, after which we try the next candidate.
     """
     candidate = aliased(Job)
     parent = aliased(Job)
@@ -180,12 +219,17 @@ def claim(db: Database, worker_id: str, kinds: Sequence[str] | None = None) -> C
     if kinds is not None:
         pick = pick.where(candidate.kind.in_(list(kinds)))
     pick = pick.order_by(candidate.priority, candidate.id).limit(1)
+    # PostgreSQL: the candidate's row is locked as it is picked, and rows other claimers
+    # hold are skipped, so concurrent claimers take different jobs at once instead of all
+    # queueing on the same row's lock and all but one finding it taken (SQLite renders no
+    # FOR UPDATE: its write lock already serialises claimers).
+    pick_free = pick.with_for_update(skip_locked=True, of=candidate)
     for _ in range(5):
         now = utcnow()
         with db.write() as s:
             row = s.execute(
                 update(Job)
-                .where(Job.id == pick.scalar_subquery(), Job.status == Status.QUEUED)
+                .where(Job.id == pick_free.scalar_subquery(), Job.status == Status.QUEUED)
                 .values(
                     status=Status.RUNNING,
                     worker_id=worker_id,
@@ -200,14 +244,13 @@ def claim(db: Database, worker_id: str, kinds: Sequence[str] | None = None) -> C
                 .returning(Job.id, Job.kind, Job.params, Job.attempts, Job.run_id)
             ).first()
             if row is None:
-                # Nothing queued, or another claimer won the race (non-SQLite): look again
-                # only if something is still queued.
+                # Nothing queued, or every queued job is being claimed by others right now
+                # (PostgreSQL): look again only if something is still queued.
                 still = s.scalar(pick)
                 if still is None:
                     return None
                 continue
-            _emit(s, row.id)
-            _sync_run_status(s, row.id)
+            _emit_and_sync(s, row.id)
             return Claimed(
                 id=row.id,
                 kind=row.kind,
@@ -292,8 +335,7 @@ def finish_in(
         session.execute(update(Job).where(Job.id == job_id).values(log_tail=values["log_tail"]))
     _end_attempt(session, job_id, status)
     session.execute(update(Job).where(_owned(job_id, worker_id)).values(**values))
-    _emit(session, job_id)
-    _sync_run_status(session, job_id)
+    _emit_and_sync(session, job_id)
     return True
 
 
@@ -330,8 +372,7 @@ def release(
         if log_tail is not None:
             values["log_tail"] = log_tail[-LOG_TAIL_CHARS:]
         s.execute(update(Job).where(Job.id == job_id).values(**values))
-        _emit(s, job_id)
-        _sync_run_status(s, job_id)
+        _emit_and_sync(s, job_id)
         return True
 
 

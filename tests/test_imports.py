@@ -32,6 +32,9 @@ FORBIDDEN = {
     "workers/pipeline": {"sqlalchemy", "fastapi", "db", "backend", "workers.jobs",
                          "workers.runner", "workers.cli"},
     # HTTP-free parts of backend/ (e.g. backend.studies) are shared code, routes are not
+    # The study runs through the pipeline in-process or through the REST API, never the store
+    "workers/reproduce": {"sqlalchemy", "fastapi", "db", "backend", "workers.jobs",
+                          "workers.runner"},
     "workers/jobs": {"fastapi", "backend.app", "backend.routes", "workers.runner", "workers.cli",
                      "torch"},
     "workers/runner": {"fastapi", "backend", "workers.cli", "workers.rl", "workers.pipeline",

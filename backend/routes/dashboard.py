@@ -80,6 +80,7 @@ def _training_options() -> list[dict[str, Any]]:
             (
                 k
                 for t, k in (
+                    ("list[", "list"),  # of names, typed comma-separated
                     ("bool", "boolean"),
                     ("int", "integer"),
                     ("float", "number"),

@@ -300,12 +300,17 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
             print(f"voting: {args.voters} voters for {args.seconds:g} s on :{port}",
                   file=sys.stderr)  # fmt: skip
             cpu0 = tree_cpu_s(proc.pid)
+            client_cpu0, wall0 = time.process_time(), time.monotonic()
             run = asyncio.run(
                 run_voters(
                     f"http://127.0.0.1:{port}/vote/{slug}", args.voters, args.seconds, args.think_s
                 )
             )
             server_cpu_s = tree_cpu_s(proc.pid) - cpu0
+            # The voters' own CPU: one asyncio process playing 200 browsers can be the
+            # bottleneck on a small machine; then the latencies are the client's queue.
+            client_cpu_s = time.process_time() - client_cpu0
+            window_s = time.monotonic() - wall0
         finally:
             proc.terminate()
             try:
@@ -328,6 +333,9 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         "think_s": args.think_s,
         # Machine-independent-ish: the server's CPU per voting round (next + clip + vote).
         "server_cpu_ms_per_vote": round(1000 * server_cpu_s / max(1, run["acks"]), 2),
+        # Cores used over the run: the server's processes, and the voters' (this process).
+        "server_cpu_core_share": round(server_cpu_s / window_s, 3),
+        "client_cpu_core_share": round(client_cpu_s / window_s, 3),
         **run,
         "load_average": [round(x, 2) for x in os.getloadavg()],
         "cpus": os.cpu_count(),

@@ -141,6 +141,18 @@ def test_training_options_are_checked_when_the_run_is_made(client: TestClient) -
     )
 
 
+def test_the_run_form_offers_list_options_as_lists(client: TestClient) -> None:
+    """A list option (a layout pool) is typed `list` in the form, so the page sends a list."""
+    options = {f["name"]: f for f in client.get("/api/forms").json()["run"]["overrides"]}
+    assert options["layout_pool"]["type"] == "list" and options["layout_pool"]["nullable"]
+    assert options["learning_rate"]["type"] == "number"
+    eid = client.post("/api/experiments", json={"name": "pool"}).json()["id"]
+    body = {"name": "r", "config": {"overrides": {"layout_pool": ["paper17", "gaussian"]}}}
+    r = client.post(f"/api/experiments/{eid}/runs", json=body)
+    assert r.status_code == 201, r.text
+    assert r.json()["run"]["config"]["overrides"]["layout_pool"] == ["paper17", "gaussian"]
+
+
 def test_runs_filter_sort_paginate(client: TestClient) -> None:
     eid = client.post("/api/experiments", json={"name": "e"}).json()["id"]
     for name in ("b", "a", "c"):

@@ -1,7 +1,11 @@
 """The dashboard in a real browser, against a real `drivelab serve` (tests/browser/conftest.py).
 
-One server, one browser for the module. The tests that need the worker to make demos, fit a
-GP and train (minutes on a busy 2-core machine) are marked slow: `pytest -m slow tests/browser`.
+One server, one browser for the module. The tests that need the worker (demos, a GP fit, a
+training) stay in the default run because they are small: the demos and the fit are one
+synthetic participant's two rounds on the shorter track (`TINY_PLACE`), queued when the
+module starts so that the worker makes them while the first tests run, and the training
+writes an update every few seconds. They wait on the page's own signals (`body[data-ready]`,
+the chart's point count), never on fixed sleeps.
 """
 
 from __future__ import annotations
@@ -16,7 +20,9 @@ import pytest
 
 from tests.browser.conftest import LiveServer, screenshot, watched_page
 
-WAIT_S = 300.0
+WAIT_S = 300.0  # the bound of a wait, not its expected time (seconds on a quiet machine)
+# The shorter of the two tracks (3.2 km): one participant's two rounds fit in seconds.
+TINY_PLACE = {"track": "gen314", "layout": "paper17"}
 PAGES = ["/overview", "/new", "/compare", "/human", "/demos"]
 
 
@@ -69,16 +75,21 @@ def dash_page(dash_context: Any) -> Iterator[Any]:
         page.close()
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture(scope="module", autouse=True)
 def queued_fit(api: httpx.Client) -> dict[str, int]:
-    """Small synthetic demos and their GP fit, queued now, finished later (see `gp_fit`)."""
+    """Tiny synthetic demos and their GP fit, queued as the module starts (autouse), so that
+    the worker makes them while the first tests run; `gp_fit` waits for them."""
     demos = api.post(
         "/api/jobs",
-        json={"kind": "demos", "params": {"participants": 2, "rounds": 3, "practice_rounds": 0}},
+        json={
+            "kind": "demos",
+            "params": {"participants": 1, "rounds": 2, "practice_rounds": 0, **TINY_PLACE},
+        },
     )
     assert demos.status_code == 201, demos.text
     fit = api.post(
-        "/api/jobs", json={"kind": "gp-fit", "params": {}, "after_job_id": demos.json()["id"]}
+        "/api/jobs",
+        json={"kind": "gp-fit", "params": TINY_PLACE, "after_job_id": demos.json()["id"]},
     )
     assert fit.status_code == 201, fit.text
     return {"demos": demos.json()["id"], "fit": fit.json()["id"]}
@@ -93,8 +104,8 @@ def gp_fit(api: httpx.Client, queued_fit: dict[str, int]) -> int:
         ).text
         return job if job["status"] == "succeeded" else None
 
-    _wait(done, "the demos and their GP fit")
-    return int(api.get("/api/gp-fits").json()["items"][0]["id"])
+    job = _wait(done, "the demos and their GP fit")
+    return int(job["result"]["gp_fit_id"])
 
 
 def _leaks(page: Any, token: str) -> list[str]:
@@ -204,7 +215,6 @@ def test_csv_upload_with_a_bad_line_shows_the_line(dash_page: Any, api: httpx.Cl
     assert api.get("/api/drives", params={"driver": "pat"}).json()["total"] == 0
 
 
-@pytest.mark.slow
 def test_gp_panel_draws_its_band(dash_page: Any, gp_fit: int) -> None:
     page = dash_page
     page.goto(f"/human?fit={gp_fit}")
@@ -235,7 +245,7 @@ def test_gp_panel_draws_its_band(dash_page: Any, gp_fit: int) -> None:
         }"""
     )
     assert filled > 0.005, filled  # none without the band
-    screenshot(page, "human")
+    screenshot(page, "human", full_page=False)
     page.click("#samples")
     page.wait_for_function(
         "() => window.__drivelab.panels.D.series"
@@ -243,7 +253,6 @@ def test_gp_panel_draws_its_band(dash_page: Any, gp_fit: int) -> None:
     )
 
 
-@pytest.mark.slow
 def test_run_from_the_form_trains_live_and_cancels_from_the_page(
     dash_page: Any, api: httpx.Client, gp_fit: int, live_server: LiveServer
 ) -> None:
@@ -255,6 +264,9 @@ def test_run_from_the_form_trains_live_and_cancels_from_the_page(
     page.fill("#run-name", "tiny")
     page.fill("#run-total_steps", "200000")
     page.fill("#run-num_envs", "2")
+    page.select_option("#run-track", TINY_PLACE["track"])
+    page.select_option("#run-layout", TINY_PLACE["layout"])
+    page.select_option("#run-gp_fit_id", str(gp_fit))
     page.click("details.advanced summary")
     # Small fixed batches: an update every few seconds, so that the curve grows quickly.
     for name, value in (("batch_size", "128"), ("minibatch_size", "64"), ("update_epochs", "1")):
@@ -265,20 +277,22 @@ def test_run_from_the_form_trains_live_and_cancels_from_the_page(
     page.wait_for_url(re.compile(r"/run\?id=\d+$"))
     run_id = int(page.url.rsplit("=", 1)[1])
 
-    def points() -> int:
-        return page.evaluate("() => window.__drivelab.charts.get('charts/SPS')?.chart.length ?? 0")
+    job_id = api.get(f"/api/runs/{run_id}").json()["job_id"]
 
-    page.wait_for_function(
-        "() => window.__drivelab?.charts?.get('charts/SPS')?.chart.length >= 1",
-        timeout=WAIT_S * 1000,
-    )
-    first = points()
+    def points() -> int:
+        # A failed training fails the test at once, with its error, not after the timeout.
+        job = api.get(f"/api/jobs/{job_id}").json()
+        assert job["status"] not in ("failed", "cancelled"), job.get("error")
+        return page.evaluate(
+            "() => window.__drivelab?.charts?.get('charts/SPS')?.chart.length ?? 0"
+        )
+
+    first = _wait(points, "the first training update on the page")
     _wait(lambda: points() >= first + 2, "the curve to grow live")  # no reload in between
     assert page.locator(".chart-card[data-metric='charts/episodic_return']").count() == 1
-    screenshot(page, "run")
+    screenshot(page, "run", full_page=False)
 
     page.click("#cancel-run")
-    job_id = api.get(f"/api/runs/{run_id}").json()["job_id"]
     _wait(lambda: api.get(f"/api/jobs/{job_id}").json()["status"] == "cancelled", "the cancel")
     page.wait_for_selector("#title .status-cancelled")
     stopped = api.get(f"/api/runs/{run_id}").json()["last_step"]
@@ -292,7 +306,6 @@ def test_run_from_the_form_trains_live_and_cancels_from_the_page(
     screenshot(page, "overview")
 
 
-@pytest.mark.slow
 def test_pages_load_clean_with_data(
     dash_page: Any, api: httpx.Client, live_server: LiveServer
 ) -> None:
@@ -302,3 +315,22 @@ def test_pages_load_clean_with_data(
         page.goto(path)
         page.wait_for_selector("body[data-ready]")
         assert _leaks(page, live_server.token) == []
+
+
+def test_demos_page_embeds_the_3d_view_and_a_picked_drive_goes_to_it(
+    dash_page: Any, api: httpx.Client, gp_fit: int, live_server: LiveServer
+) -> None:
+    """Issue 11: the demos page embeds the viser view; "Map" on a drive shows it there too."""
+    page = dash_page
+    page.goto("/demos")
+    page.wait_for_selector("body[data-ready]")
+    frame = page.wait_for_selector("#scene-view iframe")
+    assert frame.get_attribute("src") == f"http://127.0.0.1:{live_server.scene_port}/"
+    row = page.locator("#drives tbody tr").first
+    drive_id = int(row.get_attribute("data-key"))
+    with page.expect_response(lambda r: r.url.endswith("/api/scene/selection")) as answer:
+        row.get_by_role("button", name="Map").click()
+    assert answer.value.status == 200
+    page.wait_for_selector(f"#map[data-drawn='{drive_id}']")
+    assert api.get("/api/scene").json()["selection"] == {"kind": "drive", "id": drive_id}
+    page.wait_for_selector(f"#scene-caption:has-text('Drive #{drive_id}')")

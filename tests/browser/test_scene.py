@@ -52,23 +52,33 @@ def _evaluated_run(home: Any) -> int:
         db.dispose()
 
 
-# Slow: viser's scene in software WebGL (SwiftShader) on 2 cores takes most of a minute to
-# draw, and timed out at 30 s in the full suite.
+# The viser client (a React app drawing with three.js) in software WebGL (SwiftShader) is
+# the slow part: its first frame took 30-60 s on the loaded 2-core machine. Each wait below
+# is bounded (VIEW_TIMEOUT_MS), and the test is slow-marked by its measured time (README,
+# "The 3D view and the drive page").
+VIEW_TIMEOUT_MS = 150_000
+
+
 @pytest.mark.slow
 def test_embedded_view_connects_draws_and_follows(signed_in_page, live_server) -> None:
     run_id = _evaluated_run(live_server.home)
     page = signed_in_page
-    page.set_viewport_size({"width": 900, "height": 700})  # software WebGL pays per pixel
+    page.set_viewport_size({"width": 800, "height": 600})  # software WebGL pays per pixel
     page.goto(f"{live_server.url}/run?id={run_id}")
     frame_el = page.wait_for_selector("#scene-view iframe", timeout=20_000)
     assert frame_el.get_attribute("src") == f"http://127.0.0.1:{live_server.scene_port}/"
     frame_el.scroll_into_view_if_needed()  # the page loads the view lazily, once in sight
     frame = frame_el.content_frame()
     # The scene server's client-connect callback counts the viewer in its panel.
-    frame.wait_for_selector("text=viewers: 1", timeout=45_000)
+    frame.wait_for_selector("text=viewers: 1", timeout=VIEW_TIMEOUT_MS)
     # The run's newest evaluation is loaded: the person and the agent, side by side.
-    frame.wait_for_selector("text=evaluation", timeout=30_000)
-    frame.wait_for_selector("text=2 drive(s)", timeout=30_000)
+    frame.wait_for_selector("text=evaluation", timeout=VIEW_TIMEOUT_MS)
+    frame.wait_for_selector("text=2 drive(s)", timeout=VIEW_TIMEOUT_MS)
+    # Drawn: the viser canvas exists and has a size (its WebGL context is up).
+    frame.wait_for_function(
+        "() => [...document.querySelectorAll('canvas')].some((c) => c.width > 100)",
+        timeout=VIEW_TIMEOUT_MS,
+    )
     page.wait_for_timeout(1500)  # a few frames of software WebGL
     frame_el.scroll_into_view_if_needed()
     png = page.screenshot(clip=frame_el.bounding_box(), timeout=120_000)

@@ -26,11 +26,12 @@ def sources(live_server: Any) -> tuple[list[int], int]:
         db.dispose()
 
 
-def _admin_makes_a_study(page: Any, n_clips: int, name: str) -> dict:
+def _admin_makes_a_study(page: Any, n_clips: int, name: str, mode: str = "single") -> dict:
     page.goto("/studies")
     page.wait_for_selector("#s-humans input[name=human]")
     page.wait_for_selector("#s-evals input[name=evaluation]")
     page.fill("#s-name", name)
+    page.select_option("#s-mode", mode)
     page.fill("#s-clips", str(n_clips))
     page.fill("#s-length", "8")
     page.click("#create")
@@ -38,6 +39,7 @@ def _admin_makes_a_study(page: Any, n_clips: int, name: str) -> dict:
     studies = page.request.get("/api/studies").json()["items"]
     study = next(s for s in studies if s["name"] == name)
     assert study["status"] == "open" and study["items"] == n_clips
+    assert study["mode"] == mode
     return study
 
 
@@ -59,6 +61,7 @@ def _vote_all(page: Any, url: str, answer: str) -> list[dict]:
         if page.is_visible("#done"):
             break
         page.wait_for_function("document.querySelectorAll('#clips canvas').length > 0")
+        page.wait_for_function("document.querySelector('#answers button:not([disabled])')")
         response = clip_answers[-1]
         headers = {k: v for k, v in response.headers.items() if k not in ("etag", "date")}
         seen.append(
@@ -140,6 +143,71 @@ def test_voting_on_a_phone(
         voter.wait_for_timeout(500)
         screenshot(voter, "vote-phone")
         buttons.nth(1).click()
+        voter.wait_for_function(
+            "document.querySelector('#progress').textContent.startsWith('Clip 2')"
+        )
+        voter.watch.check()
+    finally:
+        ctx.close()
+
+
+def test_pair_mode_shows_two_clips_and_counts_the_picked_side(
+    signed_in_page: Any, browser: Any, live_server: Any, sources: Any
+) -> None:
+    """Pair mode: two clips side by side (A, B), "A is the person" / "B is the person", the
+    person's side balanced over the pairs, and the same page and traffic for every pair."""
+    page = signed_in_page
+    study = _admin_makes_a_study(page, 4, "pair study", mode="pair")
+    ctx = browser.new_context(base_url=live_server.url, viewport={"width": 1100, "height": 800})
+    try:
+        voter = watched_page(ctx)
+        voter.goto(study["vote_url"])
+        assert voter.inner_text("#question") == "Which of A and B is the person?"
+        assert "pairs of clips" in voter.inner_text("#intro-text")
+        seen = _vote_all(voter, study["vote_url"], "A is the person")
+        assert len(seen) == 4
+        assert len({s["dom"] for s in seen}) == 1  # the same page for every pair
+        assert len({s["size"] for s in seen}) == 1  # every clip of the study has one size
+        assert len({s["headers"] for s in seen}) == 1
+        voter.watch.check()
+    finally:
+        ctx.close()
+    rows = list(
+        csv.DictReader(
+            io.StringIO(page.request.get(f"/api/studies/{study['id']}/votes.csv").text())
+        )
+    )
+    assert len(rows) == 4 and {r["answer"] for r in rows} == {"a"}
+    assert {r["truth"] for r in rows} == {"synthetic"}  # in pair mode: the human clip's source
+    sides = [r["human_side"] for r in rows]
+    # The person's side is balanced over the pairs: "A" for all is right exactly half the time.
+    assert sorted(sides) == ["a", "a", "b", "b"], sides
+    assert sum(r["correct"] in ("1", "true", "True") for r in rows) == 2
+    page.goto(f"/studies?id={study['id']}")
+    page.wait_for_function("document.querySelector('#n-votes')?.textContent === '4'")
+    assert page.inner_text("#accuracy") == "50.0 %"
+
+
+def test_pair_mode_on_a_phone(
+    signed_in_page: Any, browser: Any, live_server: Any, sources: Any
+) -> None:
+    study = _admin_makes_a_study(signed_in_page, 2, "phone pair study", mode="pair")
+    ctx = browser.new_context(base_url=live_server.url, **PHONE)
+    try:
+        voter = watched_page(ctx)
+        voter.goto(study["vote_url"])
+        voter.click("#start")
+        voter.wait_for_selector("#answers button:not([disabled])")
+        canvases = voter.locator("#clips canvas")
+        assert canvases.count() == 2
+        boxes = [canvases.nth(i).bounding_box() for i in range(2)]
+        # Stacked on a phone (one column), each as wide as the screen allows.
+        assert all(b is not None and b["x"] >= 0 and b["x"] + b["width"] <= 390 for b in boxes)
+        assert boxes[1]["y"] >= boxes[0]["y"] + boxes[0]["height"] - 1, boxes
+        assert voter.evaluate("document.documentElement.scrollWidth") <= 390
+        assert [t.strip() for t in voter.locator("#clips .side").all_inner_texts()] == ["A", "B"]
+        screenshot(voter, "vote-pair-phone")
+        voter.get_by_role("button", name="B is the person", exact=True).click()
         voter.wait_for_function(
             "document.querySelector('#progress').textContent.startsWith('Clip 2')"
         )

@@ -1,10 +1,14 @@
 from __future__ import annotations
 
+import threading
+
 import pytest
 from sqlalchemy import select
 
 from db import Database, queue
 from db.models import Event, Job
+
+LOCK_WAIT_S = 20.0  # a generous bound: a claim that skips the locked row takes milliseconds
 
 
 def _enqueue(db: Database, kind: str = "k", **kw: object) -> int:
@@ -124,6 +128,43 @@ def test_every_change_is_an_event(db: Database) -> None:
     with db.read() as s:
         statuses = [e.data["status"] for e in s.scalars(select(Event).order_by(Event.id))]
     assert statuses == ["queued", "running", "succeeded"]
+
+
+def test_enqueue_many_queues_each_job_with_its_event_in_order(db: Database) -> None:
+    with db.write() as s:
+        ids = [job.id for job in queue.enqueue_many(s, "k", [{"n": n} for n in range(5)])]
+    assert ids == sorted(ids) and len(set(ids)) == 5
+    with db.read() as s:
+        jobs = s.scalars(select(Job).order_by(Job.id)).all()
+        events = s.scalars(select(Event).order_by(Event.id)).all()
+    assert [(j.id, j.params, j.status, j.attempts) for j in jobs] == [
+        (i, {"n": n}, "queued", 0) for n, i in enumerate(ids)
+    ]
+    assert [(e.job_id, e.data["status"]) for e in events] == [(i, "queued") for i in ids]
+    # They are claimed in the order they were queued, like jobs queued one by one.
+    assert [queue.claim(db, "w").id for _ in ids] == ids  # type: ignore[union-attr]
+
+
+def test_a_claimer_skips_the_job_another_claimer_holds_locked(db: Database) -> None:
+    """Claimers take different jobs at once (PostgreSQL: `FOR UPDATE SKIP LOCKED`) rather
+    than queueing on the next job's row lock. SQLite serialises writers, so there the
+    second claim waits its turn and takes the next job."""
+    a, b = _enqueue(db), _enqueue(db)
+    if db.engine.dialect.name != "postgresql":
+        assert [queue.claim(db, "w1").id, queue.claim(db, "w2").id] == [a, b]  # type: ignore[union-attr]
+        return
+    got: list[queue.Claimed | None] = []
+    with db.write() as s:
+        # Another claimer's transaction, still open, holding the first job's row.
+        s.execute(select(Job.id).where(Job.id == a).with_for_update())
+        # Without SKIP LOCKED the claim would wait for this transaction to end.
+        t = threading.Thread(target=lambda: got.append(queue.claim(db, "w2")), daemon=True)
+        t.start()
+        t.join(LOCK_WAIT_S)
+        assert not t.is_alive(), "the claim waited on the row another claimer holds"
+    [claimed] = got
+    assert claimed is not None and claimed.id == b
+    assert _job(db, a).status == "queued"
 
 
 def test_prune_keeps_the_newest_events(db: Database) -> None:

@@ -29,18 +29,37 @@ from ray.cluster_utils import Cluster  # noqa: E402
 REPO = Path(__file__).resolve().parents[2]
 KINDS = f"{TEST_KINDS},tests.runner.cluster_kinds"
 
-pytestmark = pytest.mark.slow  # two Ray nodes and a PostgreSQL server: about a minute
+
+# Start-up options that keep two nodes cheap on a small machine: no dashboard, autoscaler
+# monitor or log monitor (nothing here reads them), the smallest object store Ray takes
+# (the jobs pass no objects), one CPU a node. The node health check runs every 0.5 s, so a
+# killed node is declared dead within ~1.5 s, not Ray's default ~15 s. No Python worker is
+# started ahead for the first driver: the drivelab driver's tasks carry a runtime
+# environment (the forwarded variables), so they could not use it anyway.
+OBJECT_STORE_BYTES = 80 * 1024 * 1024
+HEAD_SYSTEM_CONFIG = {
+    "prestart_worker_first_driver": False,
+    "health_check_initial_delay_ms": 0,
+    "health_check_period_ms": 500,
+    "health_check_timeout_ms": 1000,
+    "health_check_failure_threshold": 3,
+}
+NODE_ARGS: dict[str, Any] = {"num_cpus": 1, "object_store_memory": OBJECT_STORE_BYTES}
 
 
 @pytest.fixture
-def two_nodes() -> Iterator[tuple[Any, Any, Any]]:
+def two_nodes(monkeypatch: pytest.MonkeyPatch) -> Iterator[tuple[Any, Any, Any]]:
+    monkeypatch.setenv("RAY_USAGE_STATS_ENABLED", "0")  # no report thread, no network
     for attempt in range(3):
         # A raylet must register within Ray's fixed 30 s: on a machine loaded with other
         # work it sometimes does not, so the cluster gets a few tries.
         cluster = Cluster(initialize_head=False, connect=False)
         try:
-            cluster.add_node(num_cpus=1, include_dashboard=False)
-            second = cluster.add_node(num_cpus=1)
+            cluster.add_node(
+                **NODE_ARGS, include_dashboard=False, no_monitor=True,
+                include_log_monitor=False, _system_config=HEAD_SYSTEM_CONFIG,
+            )  # fmt: skip
+            second = cluster.add_node(**NODE_ARGS)
             cluster.wait_for_nodes()
             break
         except Exception:
@@ -52,6 +71,9 @@ def two_nodes() -> Iterator[tuple[Any, Any, Any]]:
     finally:
         if ray.is_initialized():
             ray.shutdown()
+        # Not gracefully: the test is over, and a graceful stop waits for every process.
+        for node in [*cluster.worker_nodes, cluster.head_node]:
+            cluster.remove_node(node, allow_graceful=False)
         cluster.shutdown()
 
 
@@ -106,9 +128,9 @@ def test_two_nodes_share_the_queue_and_a_lost_node_is_resumed_elsewhere(
     url, db = pg_db
     home = tmp_path / "shared"  # the artifact folder every node sees (one machine here)
     ran, where = tmp_path / "ran.txt", tmp_path / "where.txt"
-    work = enqueue_work(db, 6, out=str(ran), seconds=0.2)
+    work = enqueue_work(db, 6, out=str(ran), seconds=0.05)
     [failing] = enqueue_work(db, 1, fail=True)
-    short = [_train(db, where, steps=6, step_s=0.05, checkpoint_every=2) for _ in range(2)]
+    short = [_train(db, where, steps=6, step_s=0.02, checkpoint_every=2) for _ in range(2)]
 
     env = {**os.environ, "DRIVELAB_JOB_MODULES": KINDS, "PYTHONPATH": str(REPO),
            "DRIVELAB_DB_URL": url, "DRIVELAB_HOME": str(home)}  # fmt: skip
@@ -130,41 +152,34 @@ def test_two_nodes_share_the_queue_and_a_lost_node_is_resumed_elsewhere(
         nodes = {head.node_id, second.node_id}
         assert {n for a in _attempts(where).values() for n, _ in a} <= nodes
 
-        # Keep the head busy so that the training must go to the second node.
-        ray.init(address=cluster.address, logging_level="WARNING", log_to_driver=False)
-        from ray.util.scheduling_strategies import NodeAffinitySchedulingStrategy
-
-        @ray.remote(num_cpus=1)
-        class Blocker:
-            def ping(self) -> str:
-                return "ok"
-
-        blocker = Blocker.options(  # type: ignore[attr-defined]
-            scheduling_strategy=NodeAffinitySchedulingStrategy(head.node_id, soft=False)
-        ).remote()
-        assert ray.get(blocker.ping.remote(), timeout=120) == "ok"
-
-        job_id, run_id = _train(db, where, steps=40, step_s=0.1, checkpoint_every=5)
+        # A job that holds the head's one CPU is claimed first, so Ray places the training
+        # claimed right after it on the second node. (Ray prefers the driver's node, the
+        # head, while it has a free CPU; both nodes' worker processes are warm from the mix,
+        # so no process starts from here on.)
+        [hold] = enqueue_work(db, 1, seconds=2.0)
+        job_id, run_id = _train(db, where, steps=30, step_s=0.1, checkpoint_every=5)
         wait_for(lambda: len(_steps(db, run_id)) >= 12, 120)
         [(node, start)] = _attempts(where)[job_id]
         assert (node, start) == (second.node_id, 0)
-        # The head is free again, and the second node dies with the training on it.
-        ray.kill(blocker)
+        # The second node dies with the training on it; the head takes it over once the
+        # hold is done.
         cluster.remove_node(second, allow_graceful=False)
         wait_for(lambda: _job(db, job_id).status in ("succeeded", "failed"), 180)
         job = _job(db, job_id)
         assert job.status == "succeeded", job.error
+        assert _job(db, hold).status == "succeeded"
         assert job.attempts == 2  # the lost attempt counted, the resumed one finished
         (first_node, _), (then_node, resumed_from) = _attempts(where)[job_id]
         assert (first_node, then_node) == (second.node_id, head.node_id)
         # It resumed from a checkpoint the lost node wrote into the shared folder...
         assert resumed_from >= 10 and resumed_from % 5 == 0
         assert job.result == {"resumed_from": resumed_from}
+        assert (home / "artifacts" / "test-train" / f"{job_id}.json").is_file()
         # ...and every step's point is stored exactly once: none lost, none doubled.
-        assert _steps(db, run_id) == list(range(1, 41))
+        assert _steps(db, run_id) == list(range(1, 31))
         with db.read() as s:
             values = s.scalars(select(MetricPoint.value).where(MetricPoint.run_id == run_id)).all()
-        assert sorted(values) == [float(i) for i in range(1, 41)]
+        assert sorted(values) == [float(i) for i in range(1, 31)]
     finally:
         # Ctrl-C: Ray's driver takes SIGTERM over (it exits at once with status 15).
         proc.send_signal(signal.SIGINT)

@@ -1,5 +1,8 @@
 // The chart benchmark (no API calls): draw 10 x 10,000 points, then append live points one by
-// one, each followed by a full synchronous redraw (what the page does once per frame).
+// one, each followed by a full synchronous redraw (what the page does once per frame). Run
+// twice on the same data, in the same page: as the dashboard draws (min/max-decimated to the
+// chart's width) and with every point drawn (`decimate: false`), for a before/after figure.
+// `?skip=1` loads the page without running it (the browser tests use it as a blank origin).
 import { createChart } from "/js/lib/chart.js";
 
 const SERIES = 10;
@@ -9,40 +12,59 @@ const APPENDS = 200;
 const median = (xs) => xs.slice().sort((a, b) => a - b)[Math.floor(xs.length / 2)];
 const p95 = (xs) => xs.slice().sort((a, b) => a - b)[Math.floor(xs.length * 0.95)];
 
-const x = Array.from({ length: POINTS }, (_, i) => i * 100);
-const ys = Array.from({ length: SERIES }, (_, s) => x.map((_, i) => Math.sin(i / 300 + s) * (s + 1) + Math.random() * 0.3));
-const box = document.getElementById("chart");
-const chart = createChart(box, { title: "bench", xLabel: "step", height: 300, smoothing: 0.6, series: ys.map((_, i) => ({ label: `s${i}` })) });
-
-const draw = [];
-for (let k = 0; k < DRAWS; k++) {
-  const t0 = performance.now();
-  chart.setData(x, ys);  // setData draws synchronously (uPlot batch)
-  draw.push(performance.now() - t0);
-}
-const append = [];
-for (let k = 0; k < APPENDS; k++) {
-  const step = (POINTS + k) * 100;
-  const t0 = performance.now();
-  chart.append(step, ys.map((_, s) => Math.sin(k + s)));
+function measure(decimate, x, ys) {
+  const box = document.getElementById("chart");
+  const chart = createChart(box, { title: `bench (decimate: ${decimate})`, xLabel: "step", height: 300, smoothing: 0.6, decimate, series: ys.map((_, i) => ({ label: `s${i}` })) });
+  const draw = [];
+  for (let k = 0; k < DRAWS; k++) {
+    const t0 = performance.now();
+    chart.setData(x, ys);  // setData draws synchronously (uPlot batch)
+    draw.push(performance.now() - t0);
+  }
+  const append = [];
+  for (let k = 0; k < APPENDS; k++) {
+    const step = (POINTS + k) * 100;
+    const t0 = performance.now();
+    chart.append(step, ys.map((_, s) => Math.sin(k + s)));
+    chart.flush();
+    append.push(performance.now() - t0);
+  }
+  // The live path: appends are queued and drawn together on the next frame.
+  const queued = [];
+  for (let k = 0; k < APPENDS; k++) {
+    const step = (POINTS + APPENDS + k) * 100;
+    const t0 = performance.now();
+    chart.append(step, ys.map((_, s) => Math.cos(k + s)));
+    queued.push(performance.now() - t0);
+  }
   chart.flush();
-  append.push(performance.now() - t0);
+  const drawn = chart.uplot.data[0].length;
+  chart.destroy();
+  return {
+    points_drawn_per_series: drawn,
+    // The minimum is the cost when nothing else took the CPU (a busy machine inflates the rest).
+    draw_ms_median: median(draw), draw_ms_min: Math.min(...draw), draw_ms_max: Math.max(...draw),
+    append_and_redraw_ms_median: median(append), append_and_redraw_ms_min: Math.min(...append),
+    append_and_redraw_ms_p95: p95(append),
+    append_queued_ms_median: median(queued), append_queued_ms_p95: p95(queued),
+  };
 }
-// The live path: appends are queued and drawn together on the next frame.
-const queued = [];
-for (let k = 0; k < APPENDS; k++) {
-  const step = (POINTS + APPENDS + k) * 100;
-  const t0 = performance.now();
-  chart.append(step, ys.map((_, s) => Math.cos(k + s)));
-  queued.push(performance.now() - t0);
+
+function run() {
+  const x = Array.from({ length: POINTS }, (_, i) => i * 100);
+  const ys = Array.from({ length: SERIES }, (_, s) => x.map((_, i) => Math.sin(i / 300 + s) * (s + 1) + Math.random() * 0.3));
+  // Every point first, so that the decimated figures do not get a warmer JIT for free.
+  const everyPoint = measure(false, x, ys);
+  const decimated = measure(true, x, ys);
+  const result = {
+    series: SERIES, points_per_series: POINTS, chart_width_px: document.getElementById("chart").clientWidth,
+    ...decimated,
+    every_point: everyPoint,
+    user_agent: navigator.userAgent,
+  };
+  document.getElementById("result").textContent = JSON.stringify(result, null, 2);
+  window.__benchResult = result;
 }
-chart.flush();
-const result = {
-  series: SERIES, points_per_series: POINTS,
-  draw_ms_median: median(draw), draw_ms_max: Math.max(...draw),
-  append_and_redraw_ms_median: median(append), append_and_redraw_ms_p95: p95(append),
-  append_queued_ms_median: median(queued), append_queued_ms_p95: p95(queued),
-  user_agent: navigator.userAgent,
-};
-document.getElementById("result").textContent = JSON.stringify(result, null, 2);
-window.__benchResult = result;
+
+if (new URLSearchParams(location.search).has("skip")) document.getElementById("result").textContent = "not run (?skip)";
+else run();

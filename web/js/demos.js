@@ -5,6 +5,7 @@ import { el, fmtAgo, fmtDuration, fmtInt, fmtNum, syntheticLabel } from "/js/lib
 import { mountShell, requireSession } from "/js/lib/shell.js";
 import { subscribe } from "/js/lib/sse.js";
 import { pager, renderTable } from "/js/lib/table.js";
+import { embedScene, showInScene } from "/js/lib/scene_embed.js";
 
 await requireSession();
 const shell = mountShell({ active: "demos", title: "Demos" });
@@ -121,6 +122,10 @@ function speedColor(t) {
 
 async function drawDrive(d) {
   state.picked = d.id;
+  // The 3D view (its own server) follows the pick; without one the map still draws.
+  showInScene("drive", d.id).then(() => {
+    $("scene-caption").textContent = `Drive #${d.id} (${d.driver}, round ${d.round}) in the 3D view: use its replay panel to play it.`;
+  }).catch(() => {});
   for (const tr of document.querySelectorAll("#drives tr")) tr.classList.toggle("selected", tr.dataset.key === String(d.id));
   const [geo, samples] = await Promise.all([geometry(d.track, d.layout, d.layout_seed), api.get(`/api/drives/${d.id}/samples`, { every: 2 })]);
   const canvas = $("map");
@@ -185,6 +190,7 @@ for (const id of ["d-driver", "d-source", "d-practice", "d-track"]) $(id).addEve
 $("d-round").addEventListener("input", () => { state.offset = 0; loadDrives(); });
 $("drive-filters").addEventListener("submit", (e) => e.preventDefault());
 
+embedScene($("scene-view"));  // the viser view: the picked drive, replayed on its road
 const tracks = await api.get("/api/tracks");
 $("d-track").append(...tracks.map((t) => el("option", { value: t.name }, t.name)));
 await loadDrivers();

@@ -86,10 +86,13 @@ document.addEventListener("keydown", (e) => {
   if (!held.has(e.code)) {
     held.add(e.code);
     if (running && !e.repeat && !pending) pending = { t: e.timeStamp || performance.now(), seq: null, ackedAt: null };
+    inputTick();  // send now, not at the next 50 Hz read: up to 20 ms sooner at the server
   }
 });
 document.addEventListener("keyup", (e) => {
-  if (held.delete(e.code) && running && !pending) pending = { t: e.timeStamp || performance.now(), seq: null, ackedAt: null };
+  if (!held.delete(e.code)) return;
+  if (running && !pending) pending = { t: e.timeStamp || performance.now(), seq: null, ackedAt: null };
+  inputTick();
 });
 window.addEventListener("blur", () => held.clear());
 

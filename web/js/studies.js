@@ -198,3 +198,4 @@ state.timer = setInterval(() => {
   if (document.hidden) return;
   Promise.all([loadStudies(), loadResults()]).catch((e) => shell.notice(e.message, "error"));
 }, POLL_MS);
+shell.ready();

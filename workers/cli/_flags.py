@@ -2,7 +2,8 @@
 
 Every scalar field `name: T = default  # comment` becomes `--name` (underscores as
 hyphens) with T's parser, the comment as its help line and the default shown. Booleans get
-`--name/--no-name`, Literals list their choices, tuples take several values. The parsed
+`--name/--no-name`, Literals list their choices, tuples take several values, lists of
+strings one comma-separated value (`--layout-pool paper17,gaussian`). The parsed
 value is None unless the flag was given, so a resumed run keeps its checkpoint's settings.
 """
 
@@ -58,6 +59,14 @@ def _none_or(parse: Any) -> Any:
     return convert
 
 
+def _comma_list(text: str) -> list[str]:
+    """`a,b,c` -> ["a", "b", "c"] (blank items dropped; the config checks the names)."""
+    return [item.strip() for item in text.split(",") if item.strip()]
+
+
+_comma_list.__name__ = "list"
+
+
 def add_config_flags(
     parser: argparse.ArgumentParser,
     cls: type,
@@ -101,6 +110,11 @@ def add_config_flags(
             kw["nargs"] = "+" if len(args) == 2 and args[1] is Ellipsis else len(args)
             kw["metavar"] = item.__name__.upper()
             kw["help"] = f"{help_text} (default: {' '.join(str(v) for v in default)})"
+        elif origin is list and typing.get_args(tp) == (str,):
+            kw["type"] = _none_or(_comma_list) if optional else _comma_list
+            kw["metavar"] = "A,B,..."
+            shown = "none" if default is None else ",".join(default)
+            kw["help"] = f"{help_text} (comma-separated; default: {shown})"
         else:
             continue
         if f.name in choices:
@@ -120,6 +134,7 @@ def given_values(args: argparse.Namespace, names: Iterable[str]) -> dict[str, An
     for name in names:
         value = getattr(args, DEST_PREFIX + name, None)
         if value is not None:
+            # nargs flags give lists for tuple fields (a list field's config takes a tuple too)
             out[name] = tuple(value) if isinstance(value, list) else value
     return out
 

@@ -1,4 +1,5 @@
-"""`drivelab evaluate CHECKPOINT`: drive N rounds and compare with the expert's GP band."""
+"""`drivelab evaluate CHECKPOINT`: drive N rounds on any road and compare with the expert's
+GP band; every barricade met is passed or hit (`workers.pipeline.barricades`)."""
 
 from __future__ import annotations
 
@@ -20,11 +21,16 @@ def register(subparsers: Any) -> None:
         "evaluate",
         help="drive a trained agent N rounds and measure how human-like it is",
         description=(
-            "Drive the checkpoint's track for N rounds (a crash ends an attempt; the next "
-            "starts again from the start line), then report completed rounds, collisions and "
-            "the fraction of the agent's D and V points inside the expert's 99 % band."
+            "Drive N rounds on any track and layout (default: the checkpoint's; a crash ends "
+            "an attempt, the next starts again from the start line, or at a random place "
+            "with --random-starts), then report completed rounds, collisions, barricades "
+            "passed and hit, and the fraction of the agent's D and V points inside the "
+            "expert's 99 % band. On another road than the checkpoint's the expert is the "
+            "synthetic one of that road (driven once and cached, minutes the first time)."
         ),
     )
+    # A mistake in the flags is one line, as every user mistake is (not usage + error).
+    p.error = lambda message: p.exit(2, f"{p.prog}: error: {message}\n")  # type: ignore[method-assign]
     p.add_argument(
         "checkpoint",
         type=Path,
@@ -59,7 +65,27 @@ def register(subparsers: Any) -> None:
         "references are driven once and cached, minutes the first time)",
     )
     p.add_argument(
+        "--random-starts",
+        action="store_true",
+        help="start every attempt at a random station of the right lane, at the expert's "
+        "mean speed there (seeded by --seed)",
+    )
+    p.add_argument(
+        "--human-band",
+        action=argparse.BooleanOptionalAction,
+        default=True,
+        help="on another road than the checkpoint's, drive that road's synthetic expert for "
+        "the human band (default: on; minutes once per road, then cached); --no-human-band "
+        "counts collisions and barricades only",
+    )
+    p.add_argument(
         "--out", type=Path, default=None, help="write a PNG of the agent against the expert's band"
+    )
+    p.add_argument(
+        "--curvature-plot",
+        type=Path,
+        default=None,
+        help="write a PNG of the barricades passed and hit against the road's local curvature",
     )
     p.set_defaults(func=handle)
 
@@ -80,12 +106,23 @@ def handle(args: argparse.Namespace) -> int:
         ckpt = args.checkpoint
     with_card = args.json if args.scorecard is None else args.scorecard
 
-    def say(frac: float, text: str) -> None:
-        print(f"scorecard references: {text} ({frac:.0%})", file=sys.stderr, flush=True)
-
-    ev = evaluate_checkpoint(ckpt, args.rounds, args.mode, args.seed, **place_kwargs(args),
-                             scorecard=with_card, progress=say)  # fmt: skip
+    if args.out is not None and not args.human_band:
+        raise UserError("--out draws the agent against the human band: drop --no-human-band")
+    bars = _Bars()
+    try:
+        ev = evaluate_checkpoint(ckpt, args.rounds, args.mode, args.seed, **place_kwargs(args),
+                                 scorecard=with_card, progress=bars,
+                                 random_starts=args.random_starts,
+                                 human_band=args.human_band)  # fmt: skip
+    finally:
+        bars.close()
     result = ev.result
+    if args.curvature_plot is not None:
+        from workers.pipeline.plots import barricades_curvature_png
+
+        barricades_curvature_png(result.barricades, args.curvature_plot,
+                                 title=f"{Path(ckpt).name} on {ev.track}/{ev.layout}/"
+                                 f"{ev.layout_seed} ({args.mode})")  # fmt: skip
     if args.out is not None:
         from workers.pipeline.plots import comparison_png
 
@@ -93,11 +130,26 @@ def handle(args: argparse.Namespace) -> int:
     s = result.summary()
     if args.json:
         print(json.dumps(json_safe({"mode": args.mode, "rounds": args.rounds, "track": ev.track,
-                                    "layout": ev.layout, **s})))  # fmt: skip
+                                    "layout": ev.layout, "layout_seed": ev.layout_seed,
+                                    "random_starts": args.random_starts,
+                                    "band_source": result.band.get("source"), **s})))  # fmt: skip
         return 0
-    print(f"{ckpt}: {args.rounds} rounds, {args.mode}, on {ev.track}/{ev.layout}")
+    starts = "random starts" if args.random_starts else "from the start line"
+    print(f"{ckpt}: {args.rounds} rounds, {args.mode}, {starts}, on {ev.track}/{ev.layout}"
+          f" (layout seed {ev.layout_seed})")  # fmt: skip
+    print(f"  human band        {result.band.get('source')}")
     print(f"  rounds completed  {s['rounds_completed']}")
     print(f"  collisions        {s['collisions']}   (all ends: {s['end_reasons']})")
+    print(
+        f"  barricades        {s['barricades_passed']} passed, {s['barricades_hit']} hit, "
+        f"of {s['barricades_total']} met"
+    )
+    for r in s["barricades"]:
+        if r["hit"]:
+            print(
+                f"    hit #{r['index']} at {r['station_m']:.0f} m (round {r['round'] + 1}), "
+                f"|κ| {r['curvature_1pm']:.4f} 1/m, {r['speed_kmh']:.0f} km/h"
+            )
     print(f"  D in human band   {s['D_in_band']:.1%}   mean |ΔD| {s['D_mae_m']:.2f} m")
     print(f"  V in human band   {s['V_in_band']:.1%}   mean |ΔV| {s['V_mae_kmh']:.1f} km/h")
     print(f"  speed bias        {s['speed_bias_kmh']:+.1f} km/h (agent − human)")
@@ -107,8 +159,38 @@ def handle(args: argparse.Namespace) -> int:
         print(f"  GP {k:<24}{v:.3f}")
     if args.out is not None:
         print(f"  figure            {args.out}")
+    if args.curvature_plot is not None:
+        print(f"  curvature figure  {args.curvature_plot}")
     if result.scorecard is not None:
         from workers.pipeline.scorecard import table
 
         print(table(result.scorecard))
     return 0
+
+
+class _Bars:
+    """progress(fraction, text) as tqdm bars on stderr: one per phase of long work (the new
+    road's synthetic expert, the scorecard's references); none when all is cached."""
+
+    def __init__(self) -> None:
+        self.bar: Any = None
+        self.last = 0.0
+
+    def __call__(self, fraction: float, text: str) -> None:
+        from tqdm import tqdm
+
+        if self.bar is None or fraction < self.last - 1e-9:
+            self.close()
+            self.bar = tqdm(total=1000, desc="preparing", unit="‰", file=sys.stderr,
+                            dynamic_ncols=True)  # fmt: skip
+        target = round(1000 * min(max(fraction, 0.0), 1.0))
+        if target > self.bar.n:
+            self.bar.update(target - self.bar.n)
+        self.bar.set_postfix_str(text, refresh=True)
+        self.last = fraction
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+            self.bar = None
+        self.last = 0.0

@@ -1,7 +1,11 @@
 """Job kind `evaluate`: drive a checkpoint N rounds, fit the agent's GP, compare with the human.
 
 Stores the agent's rounds as drives (source `agent`), the agent's GP fit, and one
-evaluation row with collisions, completed rounds and the similarity measures along s.
+evaluation row with collisions, completed rounds and the similarity measures along s
+(`similarity["band"]`: the summary, with `barricades_total/passed/hit` and the
+per-barricade rows; with `scorecard`, `similarity["scorecard"]`: the ranked rows). Any
+road: on another than the run's the band is the synthetic expert's of that road
+(`workers.pipeline.road_expert`).
 """
 
 from __future__ import annotations
@@ -93,15 +97,27 @@ def run(params: EvaluateParams, ctx: Any) -> dict[str, Any]:
 
     # 2. the pipeline: drive, measure, fit the agent's GP and compare it with the human's
     ctx.progress(0.05, f"driving {params.rounds} rounds ({params.mode})")
+
+    def expert_progress(frac: float, text: str) -> None:
+        # A new road's synthetic expert is driven first (minutes, once): 5-50 % of the job.
+        ctx.progress(0.05 + 0.45 * frac, text)
+
     ev_ = evaluate_checkpoint(
         ck_path, params.rounds, params.mode, params.seed,
         track=params.track, layout=params.layout, layout_seed=params.layout_seed,
+        random_starts=params.random_starts, scorecard=params.scorecard,
+        human_band=params.human_band,
+        progress=expert_progress,
     )  # fmt: skip
     ctx.check_stop()
     result = ev_.result
-    length = float(result.band["track_length_m"])
+    from workers.sim import get_track
+
+    length = float(get_track(ev_.track).length_m)  # also without a band (human_band=False)
     ids = round_ids(result.trace, result.attempt) if result.steps else np.zeros(0, dtype=int)
     similarity: dict[str, Any] = {"band": json_safe(result.summary())}
+    if result.scorecard is not None:
+        similarity["scorecard"] = json_safe(result.scorecard)
     if result.comparison is not None:
         similarity["gp"] = json_safe(result.comparison.to_dict(curves=True, stride=10))
     driver = f"agent-run{params.run_id}"

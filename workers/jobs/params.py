@@ -123,10 +123,30 @@ class EvaluateParams(JobParams):
     checkpoint_step: int | None = Field(None, ge=0, description="default: the latest")
     rounds: int = Field(EVAL_ROUNDS, ge=1, le=50)
     mode: Literal["deterministic", "stochastic"] = "deterministic"
-    track: str | None = Field(None, max_length=64, description="default: the run's track")
+    track: str | None = Field(
+        None, max_length=64,
+        description="default: the run's track; any track: on another road than the run's "
+        "the band is the synthetic expert's of that road (driven once, minutes)",
+    )  # fmt: skip
     layout: str | None = Field(None, max_length=64, description="default: the run's layout")
     layout_seed: int | None = Field(None, ge=0, le=2**31 - 1)
     seed: int = Field(0, ge=0, le=2**31 - 1)
+    random_starts: bool = Field(
+        False,
+        description="every attempt starts at a random station of the right lane at the "
+        "expert's mean speed there (seeded by seed)",
+    )
+    human_band: bool = Field(
+        True,
+        description="on another road than the run's, drive that road's synthetic expert for "
+        "the human band (minutes once per road, then cached); false: collisions and "
+        "barricades only, the band measures empty",
+    )
+    scorecard: bool = Field(
+        False,
+        description="also drive the other mode and rank both among the reference drivers "
+        "(synthetic); minutes the first time per road, then cached",
+    )
 
     @field_validator("track")
     @classmethod

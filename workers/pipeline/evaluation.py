@@ -5,6 +5,13 @@ agent's points inside the expert's 99 % band (mean ± BAND_Z_99 σ of the human 
 same station), the mean speed gap (the paper found its agent too fast), collisions and the
 completed rounds. With two or more driven rounds and the human GP at hand, the agent's own
 DriverGP is fitted and compared with the human's along s (`workers.gp.similarity`).
+
+Any road can be driven: on the checkpoint's own road (its track, layout and layout seed)
+the band is the one the checkpoint carries; on any other the synthetic expert drives that
+road and its band is used (`workers.pipeline.road_expert`, cached). Every barricade met is
+recorded as passed or hit, with the road's local curvature and the agent's speed there
+(`workers.pipeline.barricades`). With `random_starts` every attempt starts at a random
+station of the right lane at the expert's mean speed there.
 """
 
 from __future__ import annotations
@@ -47,6 +54,10 @@ class EvalResult:
     # headline row's measures, flat, and every ranked row (agent and reference drivers).
     scorecard_flat: dict[str, Any] | None = field(default=None, repr=False)
     scorecard: list[dict[str, Any]] | None = field(default=None, repr=False)
+    # One row per barricade met in a round (`workers.pipeline.barricades.KEYS`).
+    barricades: list[dict[str, Any]] = field(default_factory=list, repr=False)
+    attempt_ends: list[str] = field(default_factory=list, repr=False)  # per attempt
+    attempt_starts: list[dict[str, float]] = field(default_factory=list, repr=False)
 
     @property
     def gp_comparison(self) -> dict[str, float] | None:
@@ -71,6 +82,10 @@ class EvalResult:
             "end_reasons": self.end_reasons,
             "steps": self.steps,
         }
+        from workers.pipeline.barricades import counts
+
+        out.update(counts(self.barricades))
+        out["barricades"] = self.barricades
         if self.comparison is not None:
             out["gp_comparison"] = self.gp_comparison
         if self.scorecard is not None:
@@ -79,26 +94,35 @@ class EvalResult:
         return out
 
 
-def evaluation_env(track: str, layout: str, layout_seed: int | None, rounds: int) -> Any:
+def evaluation_env(
+    track: str, layout: str, layout_seed: int | None, rounds: int,
+    sensor_range_m: float | None = None,
+) -> Any:  # fmt: skip
     """The one-car env an evaluation drives: no reward, room for `rounds` rounds, and no
-    autoreset (a crash ends an attempt; `workers.rl.evaluate.drive` starts the next)."""
+    autoreset (a crash ends an attempt; `workers.rl.evaluate.drive` starts the next).
+    `sensor_range_m`: the field of view the policy learned with (default: the sim's)."""
     import workers.sim as sim
 
+    extra = {} if sensor_range_m is None else {"sensor_range_m": float(sensor_range_m)}
     return sim.BatchedDrivingEnv(
         1, track=track, layout=layout, layout_seed=layout_seed, max_rounds=rounds,
-        autoreset_mode="disabled",
+        autoreset_mode="disabled", **extra,
     )  # fmt: skip
 
 
 def band_measures(
     station_in_lap: np.ndarray, d: np.ndarray, v: np.ndarray, band: dict[str, Any]
 ) -> dict[str, float]:
-    """The agent's points against the human band at the same stations."""
+    """The agent's points against the human band at the same stations (NaN without a
+    band or without points)."""
     from workers.gp.estimator import BAND_Z_99
     from workers.rewards.reference import HumanReference
 
+    nan = float("nan")
+    if "D_mean" not in band:
+        return dict.fromkeys(("D_in_band", "V_in_band", "speed_bias_kmh", "D_mae_m", "V_mae_kmh"),
+                             nan)  # fmt: skip
     if len(station_in_lap) == 0:
-        nan = float("nan")
         return {"D_in_band": 0.0, "V_in_band": 0.0, "speed_bias_kmh": nan, "D_mae_m": nan,
                 "V_mae_kmh": nan}  # fmt: skip
     ref = HumanReference(
@@ -147,6 +171,67 @@ def compare_with_human(
     return agent, compare(human, agent)
 
 
+RANDOM_START_SALT = 0x5EED  # random starts draw from (salt, reset seed): not the env's stream
+
+
+def random_start(env: Any, band: dict[str, Any], seed: int) -> dict[str, float]:
+    """A start at a random station of the right lane, `RANDOM_CLEARANCE_M` clear of its
+    barricades, at the expert's mean speed there (a human-like speed), seeded. Without a
+    band (`human_band=False`) the speed is drawn from U(30, 90) km/h as the env's own
+    random start does."""
+    from workers.sim.start import RANDOM_CLEARANCE_M, START_SPEED_RANGE_KMH
+    from workers.sim.track import RIGHT_LANE_CENTER_M
+
+    rng = np.random.default_rng((RANDOM_START_SALT, seed))
+    length = float(env.track.length_m)
+    lane = np.array([RIGHT_LANE_CENTER_M])
+    station = np.array([rng.uniform(0.0, length)])
+    for _ in range(1000):
+        if env.core.clearance(station, lane)[0] >= RANDOM_CLEARANCE_M:
+            break
+        station = np.array([rng.uniform(0.0, length)])
+    if "V_mean" in band:
+        grid = np.arange(len(band["V_mean"])) * float(band["grid_step_m"])
+        speed = float(np.interp(station[0], grid, np.asarray(band["V_mean"]), period=length))
+    else:  # no human band asked for: the env's random start speed, U(30, 90) km/h
+        speed = float(rng.uniform(*START_SPEED_RANGE_KMH))
+    return {
+        "station_m": float(station[0]),
+        "track_position_m": float(RIGHT_LANE_CENTER_M),
+        "speed_kmh": float(np.clip(speed, *START_SPEED_RANGE_KMH)),
+    }
+
+
+class _RecordingEnv:
+    """The env as `drive` sees it, recording how each attempt starts and ends; with
+    `band` given, every reset starts at a `random_start` seeded by the reset's seed."""
+
+    def __init__(self, env: Any, band: dict[str, Any] | None) -> None:
+        self.env, self.band = env, band
+        self.starts: list[dict[str, float]] = []
+        self.ends: list[str] = []
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> Any:
+        options = dict(options or {})
+        if self.band is not None:
+            options.update(random_start(self.env, self.band, int(seed or 0)))
+        obs, info = self.env.reset(seed=seed, options=options)
+        if all(k in info for k in ("s", "D", "V")):  # a one-car env of workers.sim
+            self.starts.append({
+                "station_m": float(np.asarray(info["s"])[0]),
+                "track_position_m": float(np.asarray(info["D"])[0]),
+                "speed_kmh": float(np.asarray(info["V"])[0]),
+            })  # fmt: skip
+        self.ends.append("")
+        return obs, info
+
+    def step(self, action: Any) -> Any:
+        obs, reward, term, trunc, info = self.env.step(action)
+        if bool(term[0]) or bool(trunc[0]):
+            self.ends[-1] = str(np.asarray(info["end_reason"], dtype=object)[0])
+        return obs, reward, term, trunc, info
+
+
 def evaluate_policy(
     policy: Any,
     env: Any,
@@ -155,17 +240,29 @@ def evaluate_policy(
     mode: Mode = "deterministic",
     seed: int = 0,
     fit_gp: bool = True,
+    random_starts: bool = False,
 ) -> EvalResult:
     """Drive `rounds` rounds with the policy (`workers.rl.evaluate.drive`) and measure.
 
     A GP of the agent is only comparable along the whole lap when it drove whole rounds
     (a fit extrapolates over stations it never reached), so it is fitted from two
-    completed rounds on.
+    completed rounds on. `random_starts`: every attempt starts at a `random_start`.
     """
+    from workers.pipeline.barricades import barricade_outcomes
     from workers.rl.evaluate import drive
 
     policy.eval()
-    trace, attempt, reasons, done = drive(policy, env, rounds, mode, seed)
+    recorder = _RecordingEnv(env, band if random_starts else None)
+    trace, attempt, reasons, done = drive(policy, recorder, rounds, mode, seed)
+    # An attempt that stopped because the rounds were done ends as "rounds_completed".
+    ends = [e or "rounds_completed" for e in recorder.ends]
+    rows: list[dict[str, Any]] = []
+    layout = getattr(env, "layout", None)
+    if layout is not None and hasattr(layout, "stations_m"):
+        known = len(recorder.starts) == len(ends)
+        rows = barricade_outcomes(trace, attempt, ends, layout,
+                                  starts_m=[s["station_m"] for s in recorder.starts]
+                                  if known else None)  # fmt: skip
     m = band_measures(trace["station_in_lap"], trace["D"], trace["V"], band)
     agent_gp, comparison = None, None
     if fit_gp and done >= 2:
@@ -180,6 +277,9 @@ def evaluate_policy(
         agent_gp=agent_gp,
         comparison=comparison,
         band=band,
+        barricades=rows,
+        attempt_ends=ends,
+        attempt_starts=recorder.starts,
         **m,
     )
 
@@ -197,6 +297,23 @@ class CheckpointEvaluation:
     rounds: int
 
 
+def same_road(a: tuple[str, str, int | None], b: tuple[str, str, int | None]) -> bool:
+    """Whether two (track, layout, layout seed) name the same road: an unseeded layout
+    ignores the seed, a seeded one without a seed is seed 0 (`workers.sim.get_layout`)."""
+    from workers.pipeline.road_expert import road_key
+
+    return road_key(*a, 0) == road_key(*b, 0)
+
+
+def expert_road(config: Any) -> tuple[str, str, int | None]:
+    """The road the checkpoint's expert (its human band) drove: the training's track and
+    layout; with a layout pool (`config.layout` not a layout) the paper's `paper17`."""
+    from workers.sim.layouts import LAYOUTS
+
+    layout = config.layout if config.layout in LAYOUTS else "paper17"
+    return config.track, layout, config.layout_seed
+
+
 def evaluate_checkpoint(
     checkpoint: str | Path,
     rounds: int = EVAL_ROUNDS,
@@ -210,42 +327,68 @@ def evaluate_checkpoint(
     scorecard: bool = False,
     cache_dir: str | Path | None = None,
     progress: Any = None,
+    random_starts: bool = False,
+    human_band: bool = True,
 ) -> CheckpointEvaluation:
-    """Load a checkpoint and drive it `rounds` rounds on its track (another layout may be
-    named), measured against the human band it carries.
+    """Load a checkpoint and drive it `rounds` rounds on any road (default: the road its
+    expert drove, `expert_road`).
 
+    The band: on the checkpoint's own road the one it carries; on any other road the
+    synthetic expert of that road (`workers.pipeline.road_expert`, driven once and cached
+    under `cache_dir`/experts, minutes the first time; `progress(fraction, text)` hears it).
+    `random_starts`: every attempt starts at a random place (`random_start`).
+    `human_band=False`: no band on another road (no expert driven; the band measures are
+    NaN, collisions and barricades are counted as always).
     `scorecard`: also drive the other mode and rank both among the reference drivers
     (`workers.pipeline.scorecard`; the references are driven once per track, layout and
     expert seed and cached under `cache_dir`, minutes the first time)."""
+    import workers.sim as sim
     from workers.rl.checkpoint import load_policy
 
     if rounds < 1:
         raise UserError("rounds must be at least 1, e.g. --rounds 7")
     if mode not in MODES:
         raise UserError("mode must be 'deterministic' or 'stochastic'")
+    if track is not None:
+        sim.get_track(track)  # an unknown name: one line naming the tracks
+    if layout is not None and layout not in sim.LAYOUTS:
+        raise UserError(f"unknown layout {layout!r}; choose one of: {', '.join(sim.LAYOUTS)}")
     policy, config, state = load_policy(checkpoint)
+    own = expert_road(config)
+    track = track or own[0]
+    if layout is None:
+        # On another track the checkpoint's layout is stretched to it (`paper17`) or
+        # generated there (a seeded one), as `workers.sim.layouts` does for any track.
+        layout = own[1]
+        layout_seed = layout_seed if layout_seed is not None else own[2]
+    place = (track, layout, layout_seed)
     band = state.get("human_band") or {}
-    if not band:
-        raise UserError(
-            f"{checkpoint} holds no human band; evaluate a checkpoint written by a training"
-        )
-    if track is not None and track != config.track:
-        raise UserError(
-            f"{Path(checkpoint).name} learned on {config.track}; evaluating on {track} needs "
-            "that track's human GP: evaluate on the checkpoint's track (other layouts are fine)"
-        )
-    layout = layout or config.layout
-    layout_seed = layout_seed if layout_seed is not None else config.layout_seed
-    env = evaluation_env(config.track, layout, layout_seed, rounds)
-    result = evaluate_policy(policy, env, band, rounds, mode, seed, fit_gp)
+    if not human_band and not same_road(place, own):
+        band = {"source": "none (human_band=False)"}
+    elif same_road(place, own):
+        if not band:
+            raise UserError(
+                f"{checkpoint} holds no human band; evaluate a checkpoint written by a training"
+            )
+        band = {**band, "source": "checkpoint"}
+    else:
+        from workers.pipeline.road_expert import road_band
+
+        experts = Path(cache_dir) / "experts" if cache_dir is not None else None
+        band = road_band(*place, expert_seed=int(getattr(config, "expert_seed", 0)),
+                         chosen_on=own, cache_dir=experts, progress=progress)  # fmt: skip
+    # The policy sees the world through the sensor it learned with.
+    env = evaluation_env(track, layout, layout_seed, rounds,
+                         getattr(config, "sensor_range_m", None))  # fmt: skip
+    result = evaluate_policy(policy, env, band, rounds, mode, seed, fit_gp, random_starts)
     if scorecard:
         from workers.pipeline.scorecard import evaluation_scorecard
 
         other = "stochastic" if mode == "deterministic" else "deterministic"
-        second = evaluate_policy(policy, env, band, rounds, other, seed, fit_gp=False)
+        second = evaluate_policy(policy, env, band, rounds, other, seed, False, random_starts)
         result.scorecard_flat, result.scorecard = evaluation_scorecard(
             [(f"agent ({mode})", result), (f"agent ({other})", second)],
-            config.track, layout, layout_seed, expert_seed=config.expert_seed,
+            track, layout, layout_seed, expert_seed=config.expert_seed,
             rounds=EVAL_ROUNDS, cache_dir=cache_dir, progress=progress,
         )  # fmt: skip
-    return CheckpointEvaluation(result, config, config.track, layout, layout_seed, mode, rounds)
+    return CheckpointEvaluation(result, config, track, layout, layout_seed, mode, rounds)

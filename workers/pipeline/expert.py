@@ -51,19 +51,56 @@ def track_length_m(track: str) -> float:
 
 
 def expert_drives(
-    track: str = "paper", layout: str = "paper17", layout_seed: int | None = None, seed: int = 0
+    track: str = "paper",
+    layout: str = "paper17",
+    layout_seed: int | None = None,
+    seed: int = 0,
+    progress: Any = None,
 ) -> list[Drive]:
     """The expert's recorded rounds (practice left out): the synthetic participants of
     `workers.human` drive a session, the steadiest one is chosen (as the paper chose its
-    expert)."""
+    expert). `progress(fraction, text)` hears how far the session has got."""
     from workers.human.expert import select_expert
     from workers.human.synth import default_expert_drives, synthesize
 
-    if track == "paper" and layout == "paper17" and layout_seed is None:
-        return default_expert_drives(seed=seed)  # cached per process
-    drives = synthesize(track=track, layout=layout, layout_seed=layout_seed, seed=seed)
+    if track == "paper" and layout == "paper17" and layout_seed is None and progress is None:
+        return default_expert_drives(seed=seed)  # cached per process (the same drives)
+    drives = synthesize(
+        track=track, layout=layout, layout_seed=layout_seed, seed=seed, progress=progress
+    )
     choice = select_expert(drives)
     return [d for d in drives if d.driver == choice.driver and not d.practice]
+
+
+def expert_driver(
+    track: str = "paper", layout: str = "paper17", layout_seed: int | None = None, seed: int = 0
+) -> str:
+    """Which participant `expert_drives` chooses as the expert of this road."""
+    return expert_drives(track, layout, layout_seed, seed)[0].driver
+
+
+def participant_drives(
+    driver: str,
+    track: str,
+    layout: str,
+    layout_seed: int | None = None,
+    seed: int = 0,
+    progress: Any = None,
+) -> list[Drive]:
+    """One participant's recorded rounds of a session on this road, seeded as in the
+    session of all participants (`synthesize` gives participant i the seed `seed + i`), so
+    on the road where `driver` was chosen these are exactly the expert's drives."""
+    from workers.human.profiles import DEFAULT_PROFILES
+    from workers.human.synth import record_session
+
+    names = [p.name for p in DEFAULT_PROFILES]
+    if driver not in names:
+        raise UserError(f"unknown participant {driver!r}; one of {', '.join(names)}")
+    i = names.index(driver)
+    part = None if progress is None else (lambda f: progress(f, f"{driver} driving"))
+    drives = record_session(DEFAULT_PROFILES[i], track, layout, layout_seed, seed=seed + i,
+                            progress=part)  # fmt: skip
+    return [d for d in drives if not d.practice]
 
 
 def build_expert(

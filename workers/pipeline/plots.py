@@ -63,3 +63,54 @@ def comparison_png(result: Any, band: dict[str, Any], path: str | Path, title: s
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
+
+
+CURVATURE_BIN_EDGES_1PM = (0.0, 0.001, 0.003, 0.005, 0.007, 0.009, 0.012)  # |κ| bins (1/m)
+
+
+def barricades_curvature_png(rows: list[dict[str, Any]], path: str | Path, title: str = "") -> Path:
+    """Collisions against the road's local curvature: top, every barricade met, passed
+    (green) or hit (red), at its |κ| and the agent's speed there; bottom, the share hit per
+    curvature bin with the encounters counted (`workers.pipeline.barricades`)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from workers.pipeline.barricades import by_curvature
+
+    k = np.array([r["curvature_1pm"] for r in rows], dtype=np.float64)
+    v = np.array([r["speed_kmh"] for r in rows], dtype=np.float64)
+    hit = np.array([r["hit"] for r in rows], dtype=bool)
+    passed = np.array([r["passed"] for r in rows], dtype=bool)
+    other = ~hit & ~passed
+    fig, axes = plt.subplots(2, 1, figsize=(8, 7), sharex=True)
+    ax = axes[0]
+    for sel, colour, label in ((passed, "tab:green", "passed"), (hit, "tab:red", "hit"),
+                               (other, "tab:gray", "reached, ended otherwise")):  # fmt: skip
+        if sel.any():
+            ax.scatter(k[sel], v[sel], s=18, c=colour, alpha=0.6, label=f"{label} ({sel.sum()})")
+    ax.set_ylabel("agent speed there (km/h)")
+    ax.legend(loc="best", fontsize=8)
+    ax.grid(alpha=0.3)
+    top = max(CURVATURE_BIN_EDGES_1PM[-1], float(k.max(initial=0.0)) * 1.05)
+    edges = [e for e in CURVATURE_BIN_EDGES_1PM if e < top] + [top]
+    bins = by_curvature(rows, edges)
+    ax = axes[1]
+    centers = [(b["lo_1pm"] + b["hi_1pm"]) / 2 for b in bins]
+    widths = [(b["hi_1pm"] - b["lo_1pm"]) * 0.9 for b in bins]
+    rates = [0.0 if b["encounters"] == 0 else b["hit_rate"] for b in bins]
+    ax.bar(centers, rates, width=widths, color="tab:red", alpha=0.7)
+    for c, b, r in zip(centers, bins, rates, strict=True):
+        ax.text(c, r + 0.02, f"{b['hits']}/{b['encounters']}", ha="center", fontsize=8)
+    ax.set_ylim(0, 1.1)
+    ax.set_ylabel("share hit")
+    ax.set_xlabel("local curvature |κ| (1/m), max over 50 m before to 10 m after")
+    ax.grid(alpha=0.3)
+    fig.suptitle(f"{title}  barricades: {passed.sum()} passed, {hit.sum()} hit of {len(rows)}")
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path

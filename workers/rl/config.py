@@ -8,7 +8,10 @@ from typing import Any, Literal
 from workers.errors import UserError
 from workers.rewards.config import RewardConfig
 from workers.sim.core import DEFAULT_START_SPEED_KMH
+from workers.sim.layouts import LAYOUTS
+from workers.sim.sensor import MAX_SENSOR_RANGE_M, RANGE_M
 from workers.sim.start import START_SPEED_RANGE_KMH
+from workers.sim.tracks import TRACKS
 
 PolicyKind = Literal["mdn", "gaussian"]
 
@@ -45,7 +48,12 @@ class TrainConfig:
     track: str = "paper"  # the road (workers.sim.TRACKS)
     layout: str = "paper17"  # the obstacle layout (workers.sim.LAYOUTS)
     layout_seed: int | None = None  # seed of a generated layout
+    # per-episode road pool (README "Training for generalization"); None: the one road above
+    layout_pool: list[str] | None = None  # layouts drawn anew each episode, e.g. paper17,gaussian
+    track_pool: list[str] | None = None  # tracks drawn anew each episode, e.g. paper,gen314
+    layout_bank_seeds: int = 4  # seeds per generated layout of the pool (1000, 1001, ...)
     max_rounds: int = 2  # truncation: two completed rounds
+    sensor_range_m: float = RANGE_M  # the field of view: rays and obstacle features (paper: 300)
     reward: RewardConfig = field(default_factory=lambda: RewardConfig(mode="stochastic"))
     reference_path: str | None = None  # HumanReference .npz or expert folder; None: build
     expert_seed: int = 0  # seed of the synthetic expert's session and of its GP sample paths
@@ -90,6 +98,12 @@ class TrainConfig:
             self.reward = RewardConfig.from_dict(self.reward)
         self.hidden_sizes = tuple(int(h) for h in self.hidden_sizes)
         self.rsi_speed_kmh = (float(self.rsi_speed_kmh[0]), float(self.rsi_speed_kmh[1]))
+        self.layout_pool = _names(self.layout_pool, "layout_pool", LAYOUTS)
+        self.track_pool = _names(self.track_pool, "track_pool", TRACKS)
+        if not 10.0 <= self.sensor_range_m <= MAX_SENSOR_RANGE_M:
+            raise UserError(f"sensor_range_m must be within 10-{MAX_SENSOR_RANGE_M:.0f} m")
+        if self.layout_bank_seeds < 1:
+            raise UserError("layout_bank_seeds must be at least 1")
         if self.policy not in ("mdn", "gaussian"):
             raise UserError(f"unknown policy {self.policy!r}; use 'mdn' or 'gaussian'")
         if self.policy == "gaussian":
@@ -119,6 +133,20 @@ class TrainConfig:
         if unknown:
             raise UserError(f"unknown training options {unknown}; known: {sorted(known)}")
         return cls(**data)
+
+
+def _names(value: Any, field_name: str, known: tuple[str, ...]) -> list[str] | None:
+    """A pool as a list of known names (a comma-separated string is accepted); None stays."""
+    if value is None:
+        return None
+    items = value.split(",") if isinstance(value, str) else list(value)
+    names = [str(v).strip() for v in items if str(v).strip()]
+    if not names:
+        raise UserError(f"{field_name} is empty: give names (e.g. {known[0]}) or None")
+    unknown = [n for n in names if n not in known]
+    if unknown:
+        raise UserError(f"{field_name}: unknown {unknown}; choose from {', '.join(known)}")
+    return list(dict.fromkeys(names))  # each name once, in the given order
 
 
 def parse_sets(items: list[str]) -> dict[str, Any]:

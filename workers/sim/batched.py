@@ -19,6 +19,7 @@ from workers.sim.env import check_actions
 from workers.sim.layouts import Layout
 from workers.sim.observation import STATE_HIGH, STATE_LOW
 from workers.sim.reward import RewardFn
+from workers.sim.sensor import RANGE_M
 from workers.sim.start import start_from_options
 from workers.sim.track import Track
 
@@ -38,6 +39,7 @@ class BatchedDrivingEnv(VectorEnv):
     reset by the following `step`), "same_step" (reset at once; `infos["final_obs"]`
     holds the last observation) or "disabled" (reset finished cars with `reset_mask`).
     Automatic resets use `autoreset_options` (for instance `{"random_start": True}`).
+    `sensor_range_m`: the field of view (paper: 300 m), as in `DrivingEnv`.
     """
 
     def __init__(
@@ -51,6 +53,7 @@ class BatchedDrivingEnv(VectorEnv):
         sensor: str = "analytic",
         autoreset_mode: str | AutoresetMode = "next_step",
         autoreset_options: dict[str, Any] | None = None,
+        sensor_range_m: float = RANGE_M,
     ) -> None:
         key = autoreset_mode.value if isinstance(autoreset_mode, AutoresetMode) else autoreset_mode
         if key not in _MODES:
@@ -60,7 +63,8 @@ class BatchedDrivingEnv(VectorEnv):
             )
         self.autoreset_mode = _MODES[key]
         self.metadata = {"autoreset_mode": self.autoreset_mode}
-        self.core = SimCore(num_envs, track, layout, layout_seed, reward_fn, max_rounds, sensor)
+        self.core = SimCore(num_envs, track, layout, layout_seed, reward_fn, max_rounds, sensor,
+                            sensor_range_m)  # fmt: skip
         self.track, self.layout = self.core.track, self.core.layout
         self.num_envs = num_envs
         self.single_observation_space = gym.spaces.Box(STATE_LOW, STATE_HIGH, dtype=np.float32)

@@ -11,6 +11,7 @@ from workers.sim.core import SimCore
 from workers.sim.layouts import Layout
 from workers.sim.observation import STATE_HIGH, STATE_LOW
 from workers.sim.reward import RewardFn
+from workers.sim.sensor import RANGE_M
 from workers.sim.start import start_from_options
 from workers.sim.track import Track
 
@@ -69,7 +70,8 @@ class DrivingEnv(gym.Env):
     ## Arguments
     `track` ("paper" 4.7 km, "gen314" 3.14 km), `layout` ("paper17", "alternating",
     "gaussian", "clusters", "none"), `layout_seed` (generated layouts), `reward_fn`,
-    `max_rounds` (2), `sensor` ("analytic"; "pymunk" is the slow reference).
+    `max_rounds` (2), `sensor` ("analytic"; "pymunk" is the slow reference),
+    `sensor_range_m` (the field of view of the rays and obstacle features, paper: 300 m).
 
     `info`: s (cumulative station, m), station_in_lap, lap, rounds_completed, D (m),
     V (km/h), x, y, heading (world, rad), rel_heading, steering, torque, steps,
@@ -86,8 +88,10 @@ class DrivingEnv(gym.Env):
         reward_fn: RewardFn | None = None,
         max_rounds: int = 2,
         sensor: str = "analytic",
+        sensor_range_m: float = RANGE_M,
     ) -> None:
-        self.core = SimCore(1, track, layout, layout_seed, reward_fn, max_rounds, sensor)
+        self.core = SimCore(1, track, layout, layout_seed, reward_fn, max_rounds, sensor,
+                            sensor_range_m)  # fmt: skip
         self.track = self.core.track
         self.layout = self.core.layout
         self.observation_space = gym.spaces.Box(STATE_LOW, STATE_HIGH, dtype=np.float32)

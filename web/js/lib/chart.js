@@ -1,5 +1,8 @@
 // Line charts on uPlot (web/node_modules/uplot): series, bands, log scale, smoothing, zoom,
-// linked cursors, and live appends that redraw at most once per frame.
+// linked cursors, and live appends that redraw at most once per frame. Long series are drawn
+// min/max-decimated to about two points per pixel column (decimate.js): a live point costs
+// a redraw of the chart's width, not of every point; zooming in re-decimates the visible
+// range, so detail comes back at every zoom level.
 //
 //   import { createChart, alignSeries } from "/js/lib/chart.js";
 //   const c = createChart(box, { title: "charts/episodic_return", xLabel: "step",
@@ -7,12 +10,14 @@
 //   c.setData(steps, [values]);              // x ascending; one array per series (null: gap)
 //   c.append(step, [value]);                 // a live point; drawn on the next frame
 //   c.setSmoothing(0.9); c.setLog(true); c.resetZoom(); c.destroy();
+//   `decimate: false` draws every point (only the benchmark's comparison uses it).
 //   Bands: series [{label:"upper", band:true}, {label:"lower", band:true}, {label:"mean"}],
 //     bands: [{ upper: 0, lower: 1, fill: "rgba(...)" }]   (indices into `series`)
 //   Drag across a chart zooms along x; a double-click zooms out. Charts created with the same
 //   `sync` key share the cursor and the x zoom.
 
 import uPlot from "/lib/uplot/dist/uPlot.esm.js";
+import { Decimator } from "/js/lib/decimate.js";
 
 export const PALETTE = ["#1f77b4", "#d62728", "#2ca02c", "#ff7f0e", "#9467bd", "#8c564b", "#e377c2", "#17becf", "#7f7f7f", "#bcbd22"];
 
@@ -42,7 +47,7 @@ function emaInto(out, raw, weight, state) {
 export function createChart(container, opts = {}) {
   const {
     title = "", xLabel = "", yLabel = "", height = 240, legend = true, sync = null,
-    series = [], bands = [], points = false,
+    series = [], bands = [], points = false, decimate = true,
   } = opts;
   let smoothing = opts.smoothing ?? 0;
   let log = Boolean(opts.log);
@@ -54,6 +59,9 @@ export function createChart(container, opts = {}) {
   let frame = 0;
   let plot = null;
   let fromGroup = false;
+  const view = new Decimator();  // what uPlot draws: `shown`, decimated
+  let viewStale = true;          // the view must be rebuilt (new data, smoothing, size, zoom)
+  let viewRange = null;          // [min, max] of x the view was built for while zoomed
 
   const box = document.createElement("div");
   box.className = "chart";
@@ -71,8 +79,35 @@ export function createChart(container, opts = {}) {
     });
   }
 
+  function plotWidthPx() {
+    return plot ? plot.bbox.width / uPlot.pxRatio : Math.max(240, container.clientWidth || 600);
+  }
+
+  function lowerBound(v) {
+    let lo = 0, hi = x.length;
+    while (lo < hi) { const mid = (lo + hi) >> 1; if (x[mid] < v) lo = mid + 1; else hi = mid; }
+    return lo;
+  }
+
   function data() {
-    return [x, ...shown];
+    if (!decimate) return [x, ...shown];  // every point (the benchmark's comparison)
+    if (zoomed && plot && plot.scales.x.min != null) {
+      const { min, max } = plot.scales.x;
+      if (viewStale || !viewRange || viewRange[0] !== min || viewRange[1] !== max) {
+        // One sample beyond each edge, so that the lines run to the borders.
+        const from = Math.max(0, lowerBound(min) - 1);
+        const to = Math.min(x.length, lowerBound(max) + 2);
+        view.rebuild(x, shown, from, to, plotWidthPx());
+        viewRange = [min, max];
+      }
+    } else if (viewStale || viewRange) {
+      view.rebuild(x, shown, 0, x.length, plotWidthPx());
+      viewRange = null;
+    } else {
+      view.extend(x, shown, plotWidthPx());
+    }
+    viewStale = false;
+    return [view.x, ...view.ys];
   }
 
   function build() {
@@ -99,24 +134,38 @@ export function createChart(container, opts = {}) {
       hooks: {
         setSelect: [(u) => { if (u.select.width > 2) zoomed = true; }],
         setScale: [(u, key) => {
-          if (key !== "x" || !sync || fromGroup) return;
+          if (key !== "x") return;
+          // Zoomed to a new x range: re-decimate it on the next frame (not inside uPlot's commit).
+          if (zoomed && (!viewRange || viewRange[0] !== u.scales.x.min || viewRange[1] !== u.scales.x.max)) {
+            if (!frame) frame = requestAnimationFrame(flush);
+          }
+          if (!sync || fromGroup) return;
           const { min, max } = u.scales.x;
           for (const other of groups.get(sync) || []) if (other !== api) other._followX(min, max, zoomed);
         }],
       },
     };
     plot?.destroy();
+    plot = null;  // data() below sizes the view for the new chart's width
     plot = new uPlot(options, data(), box);
+    viewStale = true;  // a new width: the view is regrouped for it
     plot.over.addEventListener("dblclick", () => {
       zoomed = false;
-      if (sync) for (const other of groups.get(sync) || []) other._unzoom();
+      flush();  // uPlot zoomed out to the view it had: draw the whole series again
+      if (sync) for (const other of groups.get(sync) || []) if (other !== api) other._unzoom();
     });
   }
 
   function flush() {
     cancelAnimationFrame(frame);
     frame = 0;
-    plot.batch(() => plot.setData(data(), !zoomed));
+    if (zoomed) {
+      // Keep the user's x range; setData(…, false) alone does not draw.
+      plot.setData(data(), false);
+      plot.redraw();
+    } else {
+      plot.batch(() => plot.setData(data(), true));
+    }
   }
 
   const api = {
@@ -127,6 +176,7 @@ export function createChart(container, opts = {}) {
       x = Array.from(xs);
       raw = series.map((_, i) => Array.from(ys[i] || []));
       recompute();
+      viewStale = true;
       flush();
     },
     /** One live point (`values`: one number or null per series); drawn on the next frame. */
@@ -143,6 +193,7 @@ export function createChart(container, opts = {}) {
     setSmoothing(w) {
       smoothing = Math.min(0.999, Math.max(0, Number(w) || 0));
       recompute();
+      viewStale = true;
       flush();
     },
     setLog(on) {
@@ -158,6 +209,8 @@ export function createChart(container, opts = {}) {
     },
     resize() {
       plot.setSize({ width: Math.max(240, container.clientWidth || 600), height });
+      viewStale = true;
+      flush();
     },
     destroy() {
       cancelAnimationFrame(frame);

@@ -79,6 +79,8 @@ export function readFields(root, fields, { prefix = "" } = {}) {
     if (f.type === "integer" || f.type === "number") {
       const n = Number(raw);
       out[f.name] = Number.isFinite(n) ? n : raw;
+    } else if (f.type === "list") {
+      out[f.name] = raw.split(",").map((x) => x.trim()).filter(Boolean);  // "a, b" -> ["a", "b"]
     } else {
       out[f.name] = raw;
     }

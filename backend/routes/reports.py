@@ -1,0 +1,134 @@
+"""The study reports of `drivelab reproduce`, for the dashboard.
+
+`drivelab reproduce` publishes each report to `reports/<name>/` of the data folder
+(report.html, report.json, *.png). `GET /api/reports` lists them, `GET /reports/` is a
+plain page that links them, `GET /reports/{name}/{file}` serves one file. Only those three
+kinds of file, only names of letters, digits, `_`, `.`, `-` (no leading dot), and only
+files that resolve inside the reports folder: no path traversal, no link out. Admin only,
+like every other route here (the browser's session cookie works).
+"""
+
+from __future__ import annotations
+
+import html
+import json
+import re
+from pathlib import Path
+from typing import Any
+
+from fastapi import APIRouter, Request
+from fastapi.responses import FileResponse, HTMLResponse
+from pydantic import BaseModel
+
+from backend.errors import not_found, responses
+
+router = APIRouter(tags=["reports"])
+
+REPORTS_DIR = "reports"  # inside the data folder; workers/reproduce/publish.py writes there
+NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,99}$")
+MEDIA_TYPES = {".html": "text/html; charset=utf-8", ".png": "image/png",
+               ".json": "application/json"}  # fmt: skip
+# A report is our own page, but it is served on the API's origin: it may show its images
+# and its inline style, nothing else (no script, no request elsewhere).
+REPORT_CSP = "default-src 'none'; img-src 'self' data:; style-src 'unsafe-inline'"
+
+
+class ReportOut(BaseModel):
+    name: str
+    title: str
+    profile: str | None
+    made_at: str | None
+    total_seconds: float | None
+    claims_total: int
+    claims_measured: int
+    synthetic: bool
+    url: str
+
+
+class ReportList(BaseModel):
+    items: list[ReportOut]
+
+
+def reports_root(request: Request) -> Path:
+    return Path(request.app.state.db.data_dir) / REPORTS_DIR
+
+
+def _inside(root: Path, *parts: str) -> Path | None:
+    """root/parts if every part is a plain name and the file resolves inside root."""
+    if not all(NAME_RE.match(p) for p in parts):
+        return None
+    path = root.joinpath(*parts)
+    try:
+        real, base = path.resolve(strict=True), root.resolve(strict=True)
+    except (OSError, RuntimeError):
+        return None
+    return real if real.is_relative_to(base) else None
+
+
+def _summary(root: Path, name: str) -> ReportOut | None:
+    folder = _inside(root, name)
+    if folder is None or not folder.is_dir() or _inside(root, name, "report.html") is None:
+        return None
+    doc: dict[str, Any] = {}
+    found = _inside(root, name, "report.json")
+    if found is not None:
+        try:
+            doc = json.loads(found.read_text())
+        except (OSError, ValueError):
+            doc = {}
+    claims = doc.get("claims") or []
+    return ReportOut(
+        name=name,
+        title=str(doc.get("title") or name),
+        profile=(doc.get("profile") or {}).get("name"),
+        made_at=doc.get("made_at"),
+        total_seconds=doc.get("total_seconds"),
+        claims_total=len(claims),
+        claims_measured=sum(1 for c in claims if c.get("status") == "measured"),
+        synthetic=bool(doc.get("synthetic", True)),
+        url=f"/reports/{name}/report.html",
+    )
+
+
+def list_reports(root: Path) -> list[ReportOut]:
+    if not root.is_dir():
+        return []
+    found = [_summary(root, p.name) for p in root.iterdir()]
+    items = [r for r in found if r is not None]
+    return sorted(items, key=lambda r: (r.made_at or "", r.name), reverse=True)
+
+
+@router.get("/api/reports", response_model=ReportList)
+def get_reports(request: Request) -> ReportList:
+    """The published study reports, newest first (`drivelab reproduce`)."""
+    return ReportList(items=list_reports(reports_root(request)))
+
+
+@router.get("/reports/", response_class=HTMLResponse, include_in_schema=False)
+def reports_page(request: Request) -> HTMLResponse:
+    rows = "".join(
+        f"<li><a href='{html.escape(r.url)}'>{html.escape(r.name)}</a> — profile "
+        f"{html.escape(str(r.profile))}, {html.escape(str(r.made_at))}, {r.claims_measured}/"
+        f"{r.claims_total} claims measured{' (synthetic data)' if r.synthetic else ''}</li>"
+        for r in list_reports(reports_root(request))
+    )
+    body = (
+        "<!doctype html><html lang=en><head><meta charset=utf-8><title>Reports</title></head>"
+        "<body style='font:14px system-ui,sans-serif;margin:2em'><p><a href='/overview'>"
+        "drivelab</a></p><h1>Study reports</h1><p>Written by <code>drivelab reproduce</code>."
+        f"</p><ul>{rows or '<li>none yet: run drivelab reproduce</li>'}</ul></body></html>"
+    )
+    return HTMLResponse(body, headers={"Content-Security-Policy": REPORT_CSP})
+
+
+@router.get("/reports/{name}/{file}", responses=responses(404), include_in_schema=False)
+def report_file(request: Request, name: str, file: str) -> FileResponse:
+    """One file of a report: its page, its JSON or one of its PNGs."""
+    suffix = Path(file).suffix
+    path = _inside(reports_root(request), name, file) if suffix in MEDIA_TYPES else None
+    if path is None or not path.is_file():
+        raise not_found("report file", f"{name}/{file}", ["path", "file"])
+    return FileResponse(
+        path, media_type=MEDIA_TYPES[suffix],
+        headers={"Content-Security-Policy": REPORT_CSP, "X-Content-Type-Options": "nosniff"},
+    )  # fmt: skip

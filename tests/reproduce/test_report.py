@@ -1,0 +1,116 @@
+"""Claims, intervals, figures and the report files, from a made-up study (no driving)."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import pytest
+
+from tests.reproduce.fakes import fake_results
+from workers.reproduce import figures, report
+from workers.reproduce.claims import evaluate_claims
+from workers.reproduce.estimate import estimate
+from workers.reproduce.plan import build_plan
+from workers.reproduce.profiles import PAPER
+from workers.reproduce.report import skipped_groups, write_report
+from workers.reproduce.results import StudyResults
+from workers.reproduce.stats import seed_interval
+
+REQUIRED = {"id", "paper_claim", "paper_value", "our_value", "interval", "command", "figure"}
+
+
+def test_seed_interval_is_students_t() -> None:
+    iv = seed_interval([1.0, 2.0, 3.0])
+    assert iv is not None and iv["n"] == 3 and iv["mean"] == pytest.approx(2.0)
+    # t(0.975, 2) = 4.3027; sd = 1; half = 4.3027 / sqrt(3)
+    assert iv["high"] - iv["mean"] == pytest.approx(4.302653 / math.sqrt(3), rel=1e-5)
+    one = seed_interval([5.0, None, float("nan")])
+    assert one is not None and one["n"] == 1 and one["low"] is None
+    assert seed_interval([]) is None
+
+
+def test_claims_are_computed_per_seed() -> None:
+    r = fake_results(seeds=(1, 2))
+    claims = {c["id"]: c for c in evaluate_claims(r, "drivelab reproduce", skipped_groups(r))}
+    bias = claims["det_speed_overestimate"]
+    assert bias["status"] == "measured"
+    assert bias["per_seed"] == {"1": 6.5, "2": 7.0}
+    assert bias["our_value"] == pytest.approx(6.75) and bias["interval"]["n"] == 2
+    assert bias["supports"] is True
+    # The stochastic agent's variance ratio (0.9) is closer to 1 than the deterministic (0.05).
+    assert claims["stoch_variability_D"]["our_value"] < 0
+    assert claims["stoch_variability_D"]["supports"] is True
+    # Generalization: the stochastic agent hit one barricade of 8 per drive.
+    assert claims["gen_stochastic_avoids_all"]["our_value"] == pytest.approx(7 / 8)
+    assert claims["gen_stochastic_avoids_all"]["supports"] is False
+    assert claims["gen_high_curvature"]["our_value"] == pytest.approx(0.02 - 0.002)
+    # The FOV variant was not run: the claim says why, with no number.
+    fov = claims["fov_speed_bias"]
+    assert fov["our_value"] is None and fov["status"].startswith("not run")
+    assert claims["turing_40pct"]["status"] == "not measured"
+
+
+def test_the_fov_claim_pairs_seeds() -> None:
+    r = fake_results(seeds=(1, 2), with_fov=True)
+    claims = {c["id"]: c for c in evaluate_claims(r, "x", skipped_groups(r))}
+    assert claims["fov_speed_bias"]["per_seed"] == {"1": pytest.approx(-3.0)}
+
+
+def fake_figures(results, folder: Path, rows) -> dict:
+    """Stands in for the drawing (seconds per figure on a loaded machine): test_figures."""
+    names = {"fig7": "fig7_deterministic_agent.png", "fig10": "fig10_stochastic_vs_expert.png"}
+    for name in names.values():
+        (folder / name).write_bytes(b"\x89PNG fake")
+    return {**dict.fromkeys(figures.PAPER_KEYS), **names}
+
+
+def test_report_files(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(report, "all_figures", fake_figures)
+    r = fake_results(seeds=(1, 2))
+    est = estimate(r, build_plan(PAPER))
+    doc = write_report(r, tmp_path, "drivelab reproduce --profile quick --out X", est)
+    html = (tmp_path / "report.html").read_text()
+    data = json.loads((tmp_path / "report.json").read_text())
+    assert data == doc
+    assert all(set(c) >= REQUIRED for c in data["claims"])
+    assert data["synthetic"] is True and "Synthetic data" in html
+    assert "src='fig7_deterministic_agent.png'" in html
+    assert "Fig 7 (paper)" in html and "not available as an image" in html
+    assert "not drawn" in html  # a figure without its data says so
+    assert data["estimate"]["label"].startswith("estimate")
+    assert data["estimate"]["total_s"] > 0
+    assert "fov-long" in data["skipped"]
+    main = {(row["variant"], row["mode"]): row for row in data["tables"]["main"]}
+    assert main[("deterministic", "deterministic")]["speed_bias_kmh"]["n"] == 2
+
+
+def test_figures_of_the_paper(tmp_path: Path) -> None:
+    r = fake_results(seeds=(1,))
+    name = figures.comparison_figure(r, "stochastic", "stochastic", tmp_path, "f10.png", "Fig 10")
+    assert name == "f10.png" and (tmp_path / name).stat().st_size > 10_000
+    assert figures.curvature_figure(r, tmp_path) == "collisions_curvature.png"
+    # No FOV variant and no trace of it: the figure still shows the 300 m agent.
+    assert figures.agent_figure(r, "fov-long", "deterministic", tmp_path, "x.png", "x") is None
+
+
+@pytest.mark.slow
+def test_every_figure(tmp_path: Path) -> None:
+    r = fake_results(seeds=(1, 2), with_fov=True)
+    drawn = figures.all_figures(r, tmp_path, [])
+    for key in figures.PAPER_KEYS:
+        if key != "ablations":
+            assert drawn[key] and (tmp_path / drawn[key]).stat().st_size > 10_000, key
+
+
+def test_results_round_trip(tmp_path: Path) -> None:
+    r = fake_results(seeds=(1,))
+    r.save(tmp_path)
+    back = StudyResults.load(tmp_path)
+    assert back.trainings.keys() == r.trainings.keys()
+    assert len(back.evaluations) == len(r.evaluations)
+    e0, b0 = r.evaluations[0], back.evaluations[0]
+    assert b0.trace is not None and e0.trace is not None
+    assert b0.trace["D"].shape == e0.trace["D"].shape
+    assert back.human_band is not None

@@ -1,0 +1,150 @@
+"""`drivelab reproduce`: the paper's study end to end, and its report.
+
+demos -> GP fit -> trainings -> evaluations -> generalization -> DIR/report.html,
+DIR/report.json, DIR/*.png. Through the service when one runs (`--api URL`, or
+`DRIVELAB_API_URL`, or a service answering on the default http://127.0.0.1:8000), so the
+dashboard shows every job live; in this process otherwise (or with `--local`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shlex
+import sys
+from pathlib import Path
+from typing import Any
+
+from workers.errors import UserError
+
+DEFAULT_OUT = Path("out/reproduce")
+
+
+def register(subparsers: Any) -> None:
+    from workers.reproduce.profiles import PROFILES
+
+    p = subparsers.add_parser(
+        "reproduce",
+        help="run the paper's whole study (demos, GP fits, trainings, evaluations, "
+        "generalization) and write a report",
+        description=(
+            "Run the study of a profile and write DIR/report.html, DIR/report.json and the "
+            "figures. `quick` is a small version end to end (minutes); `paper` is the full "
+            "study (days on 2 cores: see the estimate in a quick report). Through the "
+            "service when one is running (jobs on the dashboard), in-process otherwise."
+        ),
+    )
+    p.add_argument(
+        "--profile", choices=sorted(PROFILES), default="quick", help="which study (default quick)"
+    )
+    p.add_argument(
+        "--out",
+        type=Path,
+        default=DEFAULT_OUT,
+        help=f"report folder (default {DEFAULT_OUT}); work files in DIR/work/",
+    )
+    p.add_argument(
+        "--api",
+        default=None,
+        metavar="URL",
+        help="the service to queue the jobs on (default: DRIVELAB_API_URL, else "
+        "http://127.0.0.1:8000 if it answers)",
+    )
+    p.add_argument(
+        "--token",
+        default=None,
+        help="admin token (default: DRIVELAB_ADMIN_TOKEN, else $DRIVELAB_HOME/admin_token)",
+    )
+    p.add_argument(
+        "--local", action="store_true", help="run in this process even when a service is running"
+    )
+    p.add_argument(
+        "--plan",
+        action="store_true",
+        help="print the plan (trainings, evaluations, what is skipped) and exit",
+    )
+    p.add_argument(
+        "--report-only",
+        action="store_true",
+        help="write the report again from DIR/results.json (no driving)",
+    )
+    p.add_argument(
+        "--no-publish",
+        action="store_true",
+        help="do not copy the report to $DRIVELAB_HOME/reports/ (the dashboard's list)",
+    )
+    p.add_argument("--no-progress", action="store_true", help="no progress bars")
+    p.add_argument("--json", action="store_true", help="print one JSON object (paths, claims)")
+    p.set_defaults(func=handle)
+
+
+def handle(args: argparse.Namespace) -> int:
+    from workers.reproduce import progress, publish, service
+    from workers.reproduce.estimate import estimate
+    from workers.reproduce.plan import build_plan
+    from workers.reproduce.profiles import PAPER, get_profile
+    from workers.reproduce.report import write_report
+    from workers.reproduce.results import RESULTS_FILE, StudyResults
+    from workers.reproduce.runner import run_study
+
+    profile = get_profile(args.profile)
+    plan = build_plan(profile)
+    if args.plan:
+        print(json.dumps(plan.to_dict(), indent=1))
+        return 0
+    out: Path = args.out
+    if out.exists() and not out.is_dir():
+        raise UserError(f"--out {out} is a file; name a folder")
+    command = (
+        shlex.join(["drivelab", *sys.argv[1:]])
+        if sys.argv[1:2] == ["reproduce"]
+        else (f"drivelab reproduce --profile {profile.name} --out {out}")
+    )
+    if args.report_only:
+        if not (out / RESULTS_FILE).is_file():
+            raise UserError(f"{out / RESULTS_FILE} does not exist: run the study first")
+        results = StudyResults.load(out)
+        profile = get_profile(results.profile["name"])  # the study's own, not --profile
+        command = results.command or f"drivelab reproduce --profile {profile.name} --out {out}"
+    else:
+        bars = progress.silent if args.no_progress else progress.tqdm_bars
+        target = None if args.local else service.discover(args.api, args.token)
+        if target is None:
+            from workers.reproduce.local import LocalExecutor
+
+            executor: Any = LocalExecutor(plan, out / "work", bars)
+        else:
+            executor = service.ServiceExecutor(plan, target, bars, out / "work")
+        print(
+            f"drivelab reproduce: profile {profile.name}, executor {executor.name}, "
+            f"{len(plan.runnable_trainings())} trainings, "
+            f"{len(plan.runnable_evaluations())} evaluations",
+            file=sys.stderr,
+        )
+        results = run_study(plan, executor)
+        results.command = command
+        results.save(out)
+    est = estimate(results, build_plan(PAPER)) if profile.name != PAPER.name else None
+    doc = write_report(results, out, command, est)
+    published = None if args.no_publish else publish.publish(out)
+    html_path = out / "report.html"
+    if args.json:
+        print(
+            json.dumps(
+                {
+                    "report": str(html_path),
+                    "json": str(out / "report.json"),
+                    "published": str(published) if published else None,
+                    "seconds": doc["total_seconds"],
+                    "claims": doc["claims"],
+                }
+            )
+        )
+    else:
+        measured = sum(c["status"] == "measured" for c in doc["claims"])
+        print(
+            f"report {html_path} ({measured}/{len(doc['claims'])} claims measured, "
+            f"{doc['total_seconds']:.0f} s)"
+            + (f"; on the dashboard: {published}" if published else "")
+        )
+    return 0

@@ -1,0 +1,243 @@
+"""Run a plan in this process, through `workers.pipeline`: demos -> GP fit -> trainings ->
+evaluations -> generalization. Everything lands in `<work>/` (expert, runs/<id>/).
+
+One failed training or evaluation does not stop the study: its error is recorded and the
+report shows it beside the claims that needed it.
+"""
+
+from __future__ import annotations
+
+import inspect
+import time
+import traceback
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from workers.errors import UserError
+from workers.reproduce.plan import EvalSpec, Plan, TrainingSpec, train_config_dict
+from workers.reproduce.progress import StageBars
+from workers.reproduce.results import (
+    EvalOutcome,
+    StudyResults,
+    TrainingOutcome,
+    band_from_checkpoint_band,
+    gp_band,
+    thin_trace,
+)
+
+TRAINING_TRACK = "paper"  # the paper's 4.7 km road with its 17 barricades
+TRAINING_LAYOUT = "paper17"
+
+
+def _error(exc: BaseException) -> str:
+    if isinstance(exc, UserError):
+        return str(exc)
+    return "".join(traceback.format_exception_only(type(exc), exc)).strip()
+
+
+class LocalExecutor:
+    """The stages of a study, each a method; `run_study` (workers.reproduce.runner) calls
+    them in order with a progress bar each."""
+
+    name = "local"
+
+    def __init__(self, plan: Plan, work_dir: Path, bars: StageBars) -> None:
+        self.plan, self.work, self.bars = plan, Path(work_dir), bars
+        self.drives: list[Any] = []
+        self.expert: Any = None
+
+    # -- demos and the expert's GP ---------------------------------------------------
+    def demos(self, results: StudyResults) -> None:
+        from workers.human.expert import select_expert
+        from workers.human.profiles import DEFAULT_PROFILES
+        from workers.human.synth import synthesize
+
+        p = self.plan.profile
+        bar = self.bars("demos", 100, "%")
+
+        def progress(frac: float, msg: str = "") -> None:
+            bar.update(round(100 * frac) - bar.n)  # type: ignore[attr-defined]
+            bar.set_postfix_str(msg, refresh=False)
+
+        try:
+            drives = synthesize(
+                DEFAULT_PROFILES[: p.demo_participants],
+                TRAINING_TRACK,
+                TRAINING_LAYOUT,
+                None,
+                p.demo_practice_rounds,
+                p.demo_rounds,
+                p.expert_seed,
+                progress,
+            )
+        finally:
+            bar.close()
+        choice = select_expert(drives)
+        self.drives = [d for d in drives if d.driver == choice.driver and not d.practice]
+        results.expert_rounds = len(self.drives)
+        results.notes.append(
+            f"expert: {choice.driver} of {p.demo_participants} synthetic participants, "
+            f"{len(self.drives)} recorded rounds (synthetic data)"
+        )
+
+    def fit(self, results: StudyResults) -> None:
+        from workers.pipeline.expert import build_expert, human_band, save_expert
+
+        bar = self.bars("gp-fit", 1, "fit")
+        try:
+            self.expert = build_expert(
+                self.drives, TRAINING_TRACK, seed=self.plan.profile.expert_seed
+            )
+            save_expert(self.expert, self.work / "expert")
+            bar.update(1)
+        finally:
+            bar.close()
+        results.human_band = band_from_checkpoint_band(human_band(self.expert))
+
+    # -- trainings ---------------------------------------------------------------------
+    def train_all(self, results: StudyResults) -> None:
+        specs = self.plan.runnable_trainings()
+        bar = self.bars("train", len(specs) * self.plan.profile.total_steps, "step")
+        try:
+            for spec in specs:
+                results.trainings[spec.id] = self.train_one(spec, bar)
+        finally:
+            bar.close()
+
+    def train_one(self, spec: TrainingSpec, bar: Any) -> TrainingOutcome:
+        from workers.pipeline.training import train
+        from workers.rl.callbacks import FunctionCallback
+        from workers.rl.config import TrainConfig
+
+        t0 = time.perf_counter()
+        done = [0]
+
+        def on_update(trainer: Any, row: dict[str, Any]) -> None:
+            bar.update(trainer.global_step - done[0])
+            done[0] = trainer.global_step
+            bar.set_postfix_str(f"{spec.id} sps {row.get('charts/SPS', 0):.0f}", refresh=False)
+
+        try:
+            config = TrainConfig.from_dict(train_config_dict(self.plan, spec))
+            summary = train(
+                config,
+                self.work / "runs" / spec.id,
+                expert=self.expert,
+                callbacks=[FunctionCallback(on_update=on_update)],
+                meta={"command": "drivelab reproduce", "study_training": spec.id},
+            )
+        except Exception as exc:
+            bar.update(self.plan.profile.total_steps - done[0])
+            return TrainingOutcome(
+                spec.id, None, done[0], time.perf_counter() - t0, error=_error(exc)
+            )
+        bar.update(max(0, self.plan.profile.total_steps - done[0]))
+        return TrainingOutcome(
+            spec.id,
+            str(summary["checkpoint"]),
+            int(summary["global_step"]),
+            time.perf_counter() - t0,
+        )
+
+    # -- evaluations -------------------------------------------------------------------
+    def evaluate_stage(self, results: StudyResults, stage: str) -> None:
+        specs = self.plan.runnable_evaluations(stage)
+        bar = self.bars(stage, len(specs), "drive")
+        try:
+            for spec in specs:
+                bar.set_postfix_str(spec.id, refresh=False)
+                results.evaluations.append(self.evaluate_one(spec, results))
+                bar.update(1)
+        finally:
+            bar.close()
+
+    def evaluate_one(self, spec: EvalSpec, results: StudyResults) -> EvalOutcome:
+        from workers.pipeline.evaluation import evaluate_checkpoint
+
+        t0 = time.perf_counter()
+        base = dict(
+            id=spec.id,
+            training=spec.training,
+            mode=spec.mode,
+            stage=spec.stage,
+            track=spec.track,
+            layout=spec.layout,
+            layout_seed=spec.layout_seed,
+        )
+        trained = results.trainings.get(spec.training)
+        if trained is None or trained.checkpoint is None:
+            return EvalOutcome(
+                **base, summary={}, seconds=0.0, error=f"training {spec.training} did not finish"
+            )
+        kwargs: dict[str, Any] = {
+            "track": spec.track,
+            "layout": spec.layout,
+            "layout_seed": spec.layout_seed,
+        }
+        accepted = inspect.signature(evaluate_checkpoint).parameters
+        if spec.random_starts and "random_starts" in accepted:
+            kwargs["random_starts"] = True
+        if spec.stage == "generalize" and "human_band" in accepted:
+            kwargs["human_band"] = self.plan.profile.gen_human_band
+        # The scorecard drives the other mode itself: ask for it once per agent.
+        kwargs["scorecard"] = (
+            self.plan.profile.scorecard
+            and spec.stage == "evaluate"
+            and spec.mode == "deterministic"
+        )
+        try:
+            ev = evaluate_checkpoint(trained.checkpoint, spec.rounds, spec.mode, 0, **kwargs)
+            measured = self.measure(ev.result, spec.stage)
+        except Exception as exc:  # recorded; the study goes on
+            return EvalOutcome(
+                **base, summary={}, seconds=time.perf_counter() - t0, error=_error(exc)
+            )
+        return EvalOutcome(**base, seconds=time.perf_counter() - t0, **measured)
+
+    def measure(self, r: Any, stage: str) -> dict[str, Any]:
+        """An EvalResult as EvalOutcome fields: summary (+ variance ratios), thinned trace,
+        the human band driven against, the agent's GP band, the barricades."""
+        from workers.rl.evaluate import round_ids
+
+        summary = dict(r.summary())
+        barricades = summary.pop("barricades", None) or getattr(r, "barricades", None) or []
+        ids = round_ids(r.trace, r.attempt) if r.steps else np.zeros(0, dtype=int)
+        if stage == "evaluate":
+            for k, v in self.variance_ratios(r.trace, ids).items():
+                summary.setdefault(k, v)  # the scorecard's own, when it ran
+        trace = None
+        if r.steps:
+            trace = thin_trace(r.trace["station_in_lap"], r.trace["D"], r.trace["V"], ids)
+        # A new road's band without the human there (human_band=False) holds no arrays.
+        band = band_from_checkpoint_band(r.band) if r.band and "D_mean" in r.band else None
+        return {
+            "summary": summary,
+            "trace": trace,
+            "band": band,
+            "agent_band": gp_band(r.agent_gp) if r.agent_gp is not None else None,
+            "barricades": list(barricades),
+        }
+
+    def variance_ratios(self, trace: dict[str, np.ndarray], ids: np.ndarray) -> dict[str, Any]:
+        """Lap-to-lap variance agent / expert along s (median, share of s in 0.5-2): the
+        paper's claim that the stochastic agent recovers the expert's variability."""
+        from workers.gp.measures import variance_ratio
+
+        if np.unique(ids).size < 2 or not self.drives:
+            return {}
+        length = float(self.expert.reference.track_length_m)
+        ex_s = np.concatenate([d.samples["s_m"] for d in self.drives])
+        ex_r = np.concatenate(
+            [np.full(len(d.samples["s_m"]), k) for k, d in enumerate(self.drives)]
+        )
+        out: dict[str, Any] = {}
+        for key, col in (("D", "D_m"), ("V", "V_kmh")):
+            ex_y = np.concatenate([d.samples[col] for d in self.drives])
+            vr = variance_ratio(
+                (trace["station_in_lap"], trace[key], ids), (ex_s, ex_y, ex_r), length
+            )
+            out[f"{key}_var_ratio_median"] = vr.median
+            out[f"{key}_var_ratio_in_range"] = vr.fraction_in_range
+        return out
