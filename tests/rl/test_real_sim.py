@@ -143,3 +143,39 @@ def test_bench_smoke(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None
                          "V_in_band", "speed_bias_kmh"}  # fmt: skip
     for name in ("learning_curve.png", "comparison_deterministic.png", "agent.pt", "bench.json"):
         assert (tmp_path / "b" / name).is_file()
+
+
+def test_cli_init_policy_starts_a_new_run_from_the_weights(trained: Path, tmp_path: Path) -> None:
+    """A fine-tune: the new run's first policy is the given checkpoint's, its steps start at 0,
+    and --minutes stops it early."""
+    import torch
+
+    from workers.rl.checkpoint import load_checkpoint
+
+    src = trained / "checkpoints" / "last.pt"
+    out = tmp_path / "finetune"
+    rc = main([
+        "train", "--init-policy", str(src), "--reference", str(trained.parent / "ref.npz"),
+        "--steps", "100000", "--minutes", "0.001", "--num-envs", "8",
+        "--set", "hidden_sizes=[64,64]", "--set", "batch_size=512", "--set", "learning_rate=0",
+        "--out", str(out), "--no-progress",
+    ])  # fmt: skip
+    assert rc == 0
+    rows = [json.loads(x) for x in (out / "metrics.jsonl").read_text().splitlines()]
+    assert rows[0]["update"] == 1 and rows[-1]["global_step"] < 100_000  # the time budget
+    before, after = load_checkpoint(src)["model"], load_checkpoint(out / "checkpoints/last.pt")
+    for key, tensor in before.items():  # learning rate 0: still the source's weights
+        assert torch.equal(tensor, after["model"][key]), key
+
+
+def test_cli_init_policy_refuses_a_policy_of_another_shape(
+    trained: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    rc = main([
+        "train", "--init-policy", str(trained / "checkpoints" / "last.pt"),
+        "--reference", str(trained.parent / "ref.npz"), "--steps", "512", "--num-envs", "8",
+        "--set", "hidden_sizes=[32,32]", "--out", str(tmp_path / "x"), "--no-progress",
+    ])  # fmt: skip
+    assert rc == 2
+    err = capsys.readouterr().err.strip()
+    assert "does not fit" in err and "hidden_sizes" in err and len(err.splitlines()) == 1

@@ -44,6 +44,20 @@ def register(subparsers: Any) -> None:
     p.add_argument("--out", type=Path, default=Path("out/train"), help="output folder")
     p.add_argument("--resume", type=Path, default=None, help="checkpoint to continue from")
     p.add_argument(
+        "--init-policy",
+        type=Path,
+        default=None,
+        metavar="CHECKPOINT",
+        help="start a new run from this checkpoint's policy weights (a fine-tune; e.g. "
+        "workers/rl/pretrained/agent.pt, which cannot be resumed); optimiser and steps afresh",
+    )
+    p.add_argument(
+        "--minutes",
+        type=float,
+        default=None,
+        help="stop after this much training time (evaluation not counted), or at --steps",
+    )
+    p.add_argument(
         "--set",
         action="append",
         default=[],
@@ -98,8 +112,9 @@ def handle(args: argparse.Namespace) -> int:
 
     from tqdm import tqdm
 
+    from workers.errors import UserError
     from workers.pipeline.training import train
-    from workers.rl.callbacks import FunctionCallback
+    from workers.rl.callbacks import FunctionCallback, TimeBudget
 
     config = config_from_args(args)
     meta = {"command": shlex.join(["drivelab", *sys.argv[1:]]), "seed": str(config.seed)}
@@ -118,9 +133,14 @@ def handle(args: argparse.Namespace) -> int:
             refresh=False,
         )
 
+    callbacks: list[Any] = [FunctionCallback(on_update=on_update)]
+    if args.minutes is not None:
+        if args.minutes <= 0:
+            raise UserError("--minutes must be positive, e.g. --minutes 30")
+        callbacks.append(TimeBudget(args.minutes))
     try:
-        summary = train(config, args.out, callbacks=[FunctionCallback(on_update=on_update)],
-                        resume=args.resume, meta=meta)  # fmt: skip
+        summary = train(config, args.out, callbacks=callbacks, resume=args.resume, meta=meta,
+                        init_policy=args.init_policy)  # fmt: skip
     finally:
         if bar is not None:
             bar.close()

@@ -17,6 +17,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from workers.errors import UserError
 from workers.pipeline.expert import Expert, human_band, training_expert
 
 if TYPE_CHECKING:
@@ -232,10 +233,40 @@ def train(
     resume: str | Path | None = None,
     expert: Expert | None = None,
     meta: dict[str, str] | None = None,
+    init_policy: str | Path | None = None,
 ) -> dict[str, Any]:
     """Set up a training and run it to config.total_steps (or until a callback stops it);
-    returns the summary that `workers.rl.train.train` writes to summary.json."""
+    returns the summary that `workers.rl.train.train` writes to summary.json.
+
+    `init_policy`: start from the weights of another checkpoint's policy (a fine-tune, e.g.
+    of the shipped agent, which holds no optimiser state and so cannot be resumed); the
+    optimiser, step count and batch size start afresh."""
     from workers.rl.train import train as run_trainer
 
+    if init_policy is not None and resume is not None:
+        raise UserError("give either --resume (continue a run) or --init-policy (a new run)")
     trainer = setup_training(config, out_dir, expert=expert, meta=meta)
+    if init_policy is not None:
+        load_policy_weights(trainer.policy, init_policy)
     return run_trainer(trainer, callbacks, resume=resume)
+
+
+def load_policy_weights(policy: Any, checkpoint: str | Path) -> None:
+    """Copy a checkpoint's policy weights into `policy`, which must have the same shapes."""
+    from workers.rl.checkpoint import load_checkpoint
+
+    path = Path(checkpoint)
+    if not path.is_file():
+        raise UserError(f"no checkpoint at {path}; give a .pt file written by drivelab train")
+    weights = load_checkpoint(path)["model"]
+    mine = policy.state_dict()
+    wrong = sorted(
+        k for k in set(mine) | set(weights)
+        if k not in mine or k not in weights or mine[k].shape != weights[k].shape
+    )  # fmt: skip
+    if wrong:
+        raise UserError(
+            f"{path.name}'s policy does not fit this run's ({', '.join(wrong[:3])}...): "
+            "use the same policy, n_components and hidden_sizes as the checkpoint"
+        )
+    policy.load_state_dict(weights)
