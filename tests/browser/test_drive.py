@@ -30,7 +30,8 @@ def _start(page: Any, live_server: Any, name: str, query: str) -> None:
     page.wait_for_selector("body[data-ready=true]")
     page.get_by_label("Participant name").fill(name)
     page.get_by_role("button", name="Start").click()
-    page.wait_for_selector("#go:visible", timeout=20_000)
+    # The first session of a server imports the simulator there: seconds on a busy machine.
+    page.wait_for_selector("#go:visible", timeout=60_000)
 
 
 def _round(page: Any, hold: list[str], expect: str) -> None:

@@ -31,11 +31,11 @@ KINDS = f"{TEST_KINDS},tests.runner.cluster_kinds"
 
 
 # Start-up options that keep two nodes cheap on a small machine: no dashboard, autoscaler
-# monitor or log monitor (nothing here reads them), the smallest object store Ray takes
-# (the jobs pass no objects), one CPU a node. The node health check runs every 0.5 s, so a
-# killed node is declared dead within ~1.5 s, not Ray's default ~15 s. No Python worker is
-# started ahead for the first driver: the drivelab driver's tasks carry a runtime
-# environment (the forwarded variables), so they could not use it anyway.
+# monitor or log monitor (nothing here reads them), an object store just above Ray's
+# 75 MiB minimum (the jobs pass no objects), one CPU a node. The node health check runs
+# every 0.5 s, so a killed node is declared dead within ~1.5 s, not Ray's default ~15 s.
+# No Python worker is started ahead for the first driver: the drivelab driver's tasks
+# carry a runtime environment (the forwarded variables), so they could not use it anyway.
 OBJECT_STORE_BYTES = 80 * 1024 * 1024
 HEAD_SYSTEM_CONFIG = {
     "prestart_worker_first_driver": False,
