@@ -73,9 +73,10 @@ def test_keyboard_rounds_crash_and_dropped_connection(signed_in_page, live_serve
         assert np.allclose(np.diff(cols["t_s"]), 0.1)
         assert cols["s_m"][-1] >= 60.0
     with sqlite3.connect(live_server.home / "drivelab.db") as con:
-        metas = [r[0] for r in con.execute("SELECT meta FROM drives ORDER BY id")]
-    assert '"attempt_of": "1"' in metas[0] or '"attempt_of":"1"' in metas[0]
-    assert "off_road" in metas[0] or "wrong_way" in metas[0]
+        # This person's first attempt (other tests of the session store drives too)
+        (meta,) = con.execute("SELECT meta FROM drives WHERE id = ?", (drives[0]["id"],)).fetchone()
+    assert '"attempt_of": "1"' in meta or '"attempt_of":"1"' in meta
+    assert "off_road" in meta or "wrong_way" in meta
     # Ramped steering: on its way to full lock the steering passed values in between.
     crash = _api(live_server, f"/api/drives/{drives[0]['id']}/samples")["columns"]["steering"]
     assert max(crash) > 0.9 and any(0.05 < v < 0.95 for v in crash)

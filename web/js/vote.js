@@ -86,6 +86,7 @@ function answersFor(mode) {
     b.type = "button";
     b.textContent = label;
     b.dataset.answer = value;
+    b.disabled = true; // until the first clip is shown (showNext)
     b.addEventListener("click", () => vote(value));
     box.append(b);
   }
