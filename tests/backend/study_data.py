@@ -58,20 +58,22 @@ def kinematic_drive(
 
 
 def make_sources(
-    db: Database, humans: int = 4, agent_rounds: int = 4, seconds: float = 240.0
+    db: Database, humans: int = 4, agent_rounds: int = 4, seconds: float = 240.0, tag: str = ""
 ) -> tuple[list[int], int]:
-    """(human drive ids, evaluation id) on paper/paper17."""
+    """(human drive ids, evaluation id) on paper/paper17. Modules that share one database
+    give each its own `tag` (the experiment and driver names carry it)."""
+    suffix = f"-{tag}" if tag else ""
     length = get_track(TRACK).length_m
     with db.write() as s:
         human_ids = [
             save_drive(
                 s,
-                kinematic_drive(f"synth-{i}", "synthetic", i + 1, 70.0, 8.0, seconds),
+                kinematic_drive(f"synth-{i}{suffix}", "synthetic", i + 1, 70.0, 8.0, seconds),
                 length_m=length,
             ).id
             for i in range(humans)
         ]
-        exp = Experiment(name="studies-test")
+        exp = Experiment(name=f"studies-test{suffix}")
         s.add(exp)
         s.flush()
         run = Run(experiment_id=exp.id, name="agent", status="succeeded")

@@ -46,7 +46,7 @@ def data(live_server: LiveServer) -> dict[str, Any]:
     """A run with a few curves and an open study: pages with tables, charts and clips."""
     db = open_database(f"sqlite:///{live_server.home / 'drivelab.db'}", migrate=False)
     try:
-        humans, evaluation = make_sources(db, humans=2, agent_rounds=2, seconds=60.0)
+        humans, evaluation = make_sources(db, humans=2, agent_rounds=2, seconds=60.0, tag="layout")
         with db.write() as s:
             exp = Experiment(name="layout-test-experiment-with-a-rather-long-name")
             s.add(exp)

@@ -21,15 +21,28 @@ PHONE = {"viewport": {"width": 390, "height": 844}, "is_mobile": True, "has_touc
 def sources(live_server: Any) -> tuple[list[int], int]:
     db = open_database(f"sqlite:///{live_server.home / 'drivelab.db'}")
     try:
-        return make_sources(db)
+        return make_sources(db, tag="vote")
     finally:
         db.dispose()
 
 
-def _admin_makes_a_study(page: Any, n_clips: int, name: str, mode: str = "single") -> dict:
+def _admin_makes_a_study(
+    page: Any, sources: Any, n_clips: int, name: str, mode: str = "single"
+) -> dict:
     page.goto("/studies")
     page.wait_for_selector("#s-humans input[name=human]")
     page.wait_for_selector("#s-evals input[name=evaluation]")
+    # This module's sources only: other tests of the session store drives on other roads.
+    human_ids, evaluation_id = sources
+    page.evaluate(
+        """([humans, evaluation]) => {
+          for (const x of document.querySelectorAll("#s-humans input[name=human]"))
+            x.checked = x.value.split(",").every((id) => humans.includes(Number(id)));
+          for (const x of document.querySelectorAll("#s-evals input[name=evaluation]"))
+            x.checked = x.value === String(evaluation);
+        }""",
+        [human_ids, evaluation_id],
+    )
     page.fill("#s-name", name)
     page.select_option("#s-mode", mode)
     page.fill("#s-clips", str(n_clips))
@@ -79,7 +92,7 @@ def test_admin_makes_a_study_a_voter_votes_and_the_admin_sees_the_interval(
     signed_in_page: Any, browser: Any, live_server: Any, sources: Any
 ) -> None:
     page = signed_in_page
-    study = _admin_makes_a_study(page, 4, "browser study")
+    study = _admin_makes_a_study(page, sources, 4, "browser study")
     voter_ctx = browser.new_context(
         base_url=live_server.url, viewport={"width": 1100, "height": 800}
     )
@@ -122,7 +135,7 @@ def test_admin_makes_a_study_a_voter_votes_and_the_admin_sees_the_interval(
 def test_voting_on_a_phone(
     signed_in_page: Any, browser: Any, live_server: Any, sources: Any
 ) -> None:
-    study = _admin_makes_a_study(signed_in_page, 2, "phone study")
+    study = _admin_makes_a_study(signed_in_page, sources, 2, "phone study")
     ctx = browser.new_context(base_url=live_server.url, **PHONE)
     try:
         voter = watched_page(ctx)
@@ -157,7 +170,7 @@ def test_pair_mode_shows_two_clips_and_counts_the_picked_side(
     """Pair mode: two clips side by side (A, B), "A is the person" / "B is the person", the
     person's side balanced over the pairs, and the same page and traffic for every pair."""
     page = signed_in_page
-    study = _admin_makes_a_study(page, 4, "pair study", mode="pair")
+    study = _admin_makes_a_study(page, sources, 4, "pair study", mode="pair")
     ctx = browser.new_context(base_url=live_server.url, viewport={"width": 1100, "height": 800})
     try:
         voter = watched_page(ctx)
@@ -191,7 +204,7 @@ def test_pair_mode_shows_two_clips_and_counts_the_picked_side(
 def test_pair_mode_on_a_phone(
     signed_in_page: Any, browser: Any, live_server: Any, sources: Any
 ) -> None:
-    study = _admin_makes_a_study(signed_in_page, 2, "phone pair study", mode="pair")
+    study = _admin_makes_a_study(signed_in_page, sources, 2, "phone pair study", mode="pair")
     ctx = browser.new_context(base_url=live_server.url, **PHONE)
     try:
         voter = watched_page(ctx)

@@ -175,3 +175,42 @@ def test_a_job_that_kills_its_worker_fails_once_its_attempts_are_used(
         pool.stop()
     j = job(db, a)
     assert j.attempts == 2 and "gave up after 2 attempts" in j.error
+
+
+def test_a_worker_lost_while_the_pool_stops_is_not_replaced(
+    db: Database, db_url: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The pool's monitor replaces a dead worker; if stop() comes while it is doing so, no
+    replacement may start (a non-daemon worker started after stop() outlives the pool and
+    holds the interpreter's exit)."""
+    import workers.runner.local as local
+
+    noticed, go_on = threading.Event(), threading.Event()
+    real = local.queue.release_workers
+
+    def slow_release(db: Database, ids: list[str], message: str, crashed: bool) -> list[int]:
+        if crashed:  # the monitor, about to replace the dead worker
+            noticed.set()
+            go_on.wait(30)
+        return real(db, ids, message, crashed=crashed)
+
+    monkeypatch.setattr(local.queue, "release_workers", slow_release)
+    pool = WorkerPool(db_url, 1, WorkerSettings(**FAST))
+    pool.start()
+    (first,) = pool._procs.values()
+    wait_for(lambda: first.pid is not None and first.is_alive(), timeout=60)
+    os.kill(first.pid, signal.SIGKILL)
+    assert noticed.wait(60)
+    stopper = threading.Thread(target=pool.stop, kwargs={"grace_s": 5.0})
+    stopper.start()
+    wait_for(pool._stopping.is_set, timeout=10)
+    go_on.set()
+    stopper.join(60)
+    assert not stopper.is_alive()
+    assert pool.alive() == 0 and list(pool._procs.values()) == [first]
+    assert monitor_done(pool)
+
+
+def monitor_done(pool: WorkerPool) -> bool:
+    """The monitor got past the release (it did not die of an error before the check)."""
+    return pool._monitor is not None and not pool._monitor.is_alive() and pool._stopping.is_set()

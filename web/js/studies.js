@@ -143,9 +143,13 @@ async function loadSources() {
   const src = await api.get("/api/studies/sources");
   const humans = $("s-humans");
   humans.replaceChildren();
+  // Clips of a study are compared on one road: by default, the synthetic drivers of the
+  // road of the evaluation checked below (the first), or all of them without one.
+  const road = src.evaluations[0];
+  const onRoad = (g) => !road || (g.track === road.track && g.layout === road.layout);
   for (const g of src.humans) {
     humans.append(el("label", {},
-      el("input", { type: "checkbox", name: "human", value: g.drive_ids.join(","), checked: g.source === "synthetic" }),
+      el("input", { type: "checkbox", name: "human", value: g.drive_ids.join(","), checked: g.source === "synthetic" && onRoad(g) }),
       `${g.driver} (${g.drive_ids.length} drives, ${g.track}/${g.layout}) `, g.source === "synthetic" ? syntheticLabel() : null));
   }
   if (!src.humans.length) humans.append(el("p", { class: "muted" }, "No human drives yet."));

@@ -143,6 +143,10 @@ class WorkerPool:
         self._procs: dict[int, Any] = {}
         self._seen: set[str] = set()
         self._stopping = threading.Event()
+        # Held while deciding to start a worker and while stopping: a worker started by the
+        # monitor after stop() had killed the others would outlive the pool (non-daemon, it
+        # would hold the interpreter's exit).
+        self._lock = threading.Lock()
         self._monitor: threading.Thread | None = None
 
     def _spawn(self, slot: int) -> None:
@@ -175,8 +179,11 @@ class WorkerPool:
                     queue.release_workers(
                         db, [dead], f"worker {dead} exited ({proc.exitcode})", crashed=True
                     )
-                    if self.settings.max_jobs is None and not self.settings.exit_when_idle:
-                        self._spawn(slot)
+                    with self._lock:
+                        if self._stopping.is_set():
+                            break
+                        if self.settings.max_jobs is None and not self.settings.exit_when_idle:
+                            self._spawn(slot)
         finally:
             db.dispose()
 
@@ -191,7 +198,8 @@ class WorkerPool:
 
     def stop(self, grace_s: float = 20.0) -> list[int]:
         """Stop every worker; returns the ids of jobs put back in the queue."""
-        self._stopping.set()
+        with self._lock:
+            self._stopping.set()
         for proc in self._procs.values():
             if proc.is_alive() and proc.pid is not None:
                 with contextlib.suppress(ProcessLookupError):
