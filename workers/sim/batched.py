@@ -79,20 +79,7 @@ class BatchedDrivingEnv(VectorEnv):
         self, *, seed: int | list[int] | None = None, options: dict[str, Any] | None = None
     ) -> tuple[np.ndarray, dict[str, Any]]:
         options = dict(options or {})
-        mask = options.pop("reset_mask", None)
-        if mask is None:
-            mask = np.ones(self.num_envs, dtype=bool)
-        mask = np.asarray(mask)
-        if mask.shape != (self.num_envs,) or mask.dtype != np.bool_:
-            raise ValueError(f"reset_mask must be a bool array of shape ({self.num_envs},)")
-        ids = np.flatnonzero(mask)
-        if seed is not None:
-            # Car i seeded like a single env with seed + i, as SyncVectorEnv does.
-            seeds = [seed + i for i in range(self.num_envs)] if isinstance(seed, int) else seed
-            if len(seeds) != self.num_envs:
-                raise ValueError(f"seed list must have {self.num_envs} entries")
-            for i in ids:
-                self._rngs[i], _ = seeding.np_random(int(seeds[i]))
+        ids = reset_ids(self._rngs, seed, options.pop("reset_mask", None))
         self._reset_ids(ids, options)
         return self.core.state(), self._infos(None)
 
@@ -153,3 +140,22 @@ def _pick(options: dict[str, Any], i: int, n: int) -> dict[str, Any]:
         arr = np.asarray(value)
         out[key] = arr[i] if arr.ndim == 1 and arr.shape[0] == n else value
     return out
+
+
+def reset_ids(
+    rngs: list[np.random.Generator], seed: int | list[int] | None, mask: Any
+) -> np.ndarray:
+    """The cars a vector reset names (`reset_mask`, default all), their generators reseeded
+    when a seed is given: car i like a single env with seed + i, as SyncVectorEnv does."""
+    n = len(rngs)
+    mask = np.ones(n, dtype=bool) if mask is None else np.asarray(mask)
+    if mask.shape != (n,) or mask.dtype != np.bool_:
+        raise ValueError(f"reset_mask must be a bool array of shape ({n},)")
+    ids = np.flatnonzero(mask)
+    if seed is not None:
+        seeds = [seed + i for i in range(n)] if isinstance(seed, int) else seed
+        if len(seeds) != n:
+            raise ValueError(f"seed list must have {n} entries")
+        for i in ids:
+            rngs[i], _ = seeding.np_random(int(seeds[i]))
+    return ids

@@ -15,11 +15,10 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
-from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from workers.sim.batched import _MODES, _pick
+from workers.sim.batched import _MODES, _pick, reset_ids
 from workers.sim.core import SimCore, StartState, StepResult
 from workers.sim.env import check_actions
 from workers.sim.observation import STATE_HIGH, STATE_LOW, STATE_SIZE, observe_serial
@@ -121,19 +120,7 @@ class PooledDrivingEnv(VectorEnv):
         self, *, seed: int | list[int] | None = None, options: dict[str, Any] | None = None
     ) -> tuple[np.ndarray, dict[str, Any]]:
         options = dict(options or {})
-        mask = options.pop("reset_mask", None)
-        if mask is None:
-            mask = np.ones(self.num_envs, dtype=bool)
-        mask = np.asarray(mask)
-        if mask.shape != (self.num_envs,) or mask.dtype != np.bool_:
-            raise ValueError(f"reset_mask must be a bool array of shape ({self.num_envs},)")
-        ids = np.flatnonzero(mask)
-        if seed is not None:
-            seeds = [seed + i for i in range(self.num_envs)] if isinstance(seed, int) else seed
-            if len(seeds) != self.num_envs:
-                raise ValueError(f"seed list must have {self.num_envs} entries")
-            for i in ids:
-                self._rngs[i], _ = seeding.np_random(int(seeds[i]))
+        ids = reset_ids(self._rngs, seed, options.pop("reset_mask", None))
         self._reset_ids(ids, options)
         return self.state(), self._infos(None)
 
