@@ -1,8 +1,10 @@
 """`drivelab bench chart` (`python -m backend.chart_bench`): the dashboard's charts, measured
 in Chromium against a real `drivelab serve` on a temporary database.
 
-1. /bench-chart draws 10 series x 10,000 points and appends live points (each with a full
-   redraw); the page times itself with performance.now().
+1. /bench-chart draws 10 series x 10,000 points and appends live points, each drawn at once
+   (three variants: every point, decimated with full redraws, and the dashboard's way); the
+   page times itself with performance.now(), until the pixels are on the canvas (a 1-pixel
+   read-back after each draw).
 2. Update latency: a run page is open; this process writes one training update at a time
    into the database (as a worker does) and the page notes when the new point is drawn.
    Latency = the page's clock at the draw minus this process's clock at the commit (one
@@ -95,8 +97,10 @@ def main(argv: list[str] | None = None) -> int:
             context = browser.new_context(base_url=f"http://127.0.0.1:{port}")
             context.request.post("/api/session", data={"token": token})
             page = context.new_page()
-            page.goto("/bench-chart")
-            page.wait_for_function("() => window.__benchResult", timeout=120_000)
+            # The page measures while it loads (three variants, a minute on a loaded machine):
+            # wait for its result, not for its load event.
+            page.goto("/bench-chart", wait_until="commit")
+            page.wait_for_function("() => window.__benchResult", timeout=240_000)
             chart = page.evaluate("() => window.__benchResult")
 
             page.goto(f"/run?id={run_id}")

@@ -1,8 +1,9 @@
 """Benchmark of the drive page on loopback: `drivelab bench drive` (or `python -m` this module).
 
 1. In headless Chromium (software WebGL), a person's session on the drive page: the time from
-   a key press to the first rendered frame drawn from a state the server computed with the
-   new controls (`window.driveStats.latencies_ms`), and the page's frame rate.
+   a key press to the end of the frame callback that drew the first state the server computed
+   with the new controls (`window.driveStats.latencies_ms`), and to the start of the frame
+   after it, when the browser had taken that frame (`shown_latencies_ms`); the frame rate.
 2. N sessions at once over WebSockets (Python clients holding the right lane), served by ONE
    API process: that process's CPU time per session, and how late the 10 Hz ticks ran
    (`late_ms` of every state; a tick later than one period is a missed deadline).
@@ -165,6 +166,7 @@ def browser_session(svc: Service, presses: int, width: int, height: int) -> dict
         cube = cube_fps(ctx)
         b.close()
     lat = np.asarray(stats["latencies_ms"], dtype=float)
+    shown = np.asarray(stats.get("shown_latencies_ms", []), dtype=float)
     return {
         "viewport": f"{width}x{height}",
         "key_events": 2 * presses,
@@ -172,6 +174,9 @@ def browser_session(svc: Service, presses: int, width: int, height: int) -> dict
         "latency_ms_median": round(float(np.median(lat)), 1) if lat.size else None,
         "latency_ms_p90": round(float(np.percentile(lat, 90)), 1) if lat.size else None,
         "latency_ms_max": round(float(lat.max()), 1) if lat.size else None,
+        "shown_latency_ms_median": round(float(np.median(shown)), 1) if shown.size else None,
+        "shown_latency_ms_p90": round(float(np.percentile(shown, 90)), 1) if shown.size else None,
+        "drawn_pixels": stats.get("pixels"),
         "fps_median": float(np.median(fps)) if fps else None,
         "fps_min": float(min(fps)) if fps else None,
         "reference_one_cube_fps": cube,

@@ -1,8 +1,9 @@
 """The study reports of `drivelab reproduce`, for the dashboard.
 
 `drivelab reproduce` publishes each report to `reports/<name>/` of the data folder
-(report.html, report.json, *.png). `GET /api/reports` lists them, `GET /reports/` is a
-plain page that links them, `GET /reports/{name}/{file}` serves one file. Only those three
+(report.html, report.json, *.png). `GET /api/reports` lists them (the dashboard's page
+`/reports`, web/reports.html, shows that list; `/reports/` redirects there),
+`GET /reports/{name}/{file}` serves one file. Only those three
 kinds of file, only names of letters, digits, `_`, `.`, `-` (no leading dot), and only
 files that resolve inside the reports folder: no path traversal, no link out. Admin only,
 like every other route here (the browser's session cookie works).
@@ -10,14 +11,13 @@ like every other route here (the browser's session cookie works).
 
 from __future__ import annotations
 
-import html
 import json
 import re
 from pathlib import Path
 from typing import Any
 
 from fastapi import APIRouter, Request
-from fastapi.responses import FileResponse, HTMLResponse
+from fastapi.responses import FileResponse, RedirectResponse
 from pydantic import BaseModel
 
 from backend.errors import not_found, responses
@@ -104,21 +104,10 @@ def get_reports(request: Request) -> ReportList:
     return ReportList(items=list_reports(reports_root(request)))
 
 
-@router.get("/reports/", response_class=HTMLResponse, include_in_schema=False)
-def reports_page(request: Request) -> HTMLResponse:
-    rows = "".join(
-        f"<li><a href='{html.escape(r.url)}'>{html.escape(r.name)}</a> — profile "
-        f"{html.escape(str(r.profile))}, {html.escape(str(r.made_at))}, {r.claims_measured}/"
-        f"{r.claims_total} claims measured{' (synthetic data)' if r.synthetic else ''}</li>"
-        for r in list_reports(reports_root(request))
-    )
-    body = (
-        "<!doctype html><html lang=en><head><meta charset=utf-8><title>Reports</title></head>"
-        "<body style='font:14px system-ui,sans-serif;margin:2em'><p><a href='/overview'>"
-        "drivelab</a></p><h1>Study reports</h1><p>Written by <code>drivelab reproduce</code>."
-        f"</p><ul>{rows or '<li>none yet: run drivelab reproduce</li>'}</ul></body></html>"
-    )
-    return HTMLResponse(body, headers={"Content-Security-Policy": REPORT_CSP})
+@router.get("/reports/", include_in_schema=False)
+def reports_page() -> RedirectResponse:
+    """The old address of the list: the dashboard's reports page."""
+    return RedirectResponse("/reports", status_code=308)
 
 
 @router.get("/reports/{name}/{file}", responses=responses(404), include_in_schema=False)

@@ -1,10 +1,11 @@
 """Voting benchmark on loopback: `drivelab bench voting` (`python -m backend.studies.bench`).
 
 Starts `drivelab serve` (no workers, no seed) on a temporary database holding one open study,
-then N concurrent anonymous voters (asyncio + httpx, one cookie jar each) run the voting
-page's loop for a bounded time: next item, its clip, the vote. A voter who has judged every
-clip makes way for a new one. Afterwards the votes in the database are counted: every
-acknowledged vote (a 200 that said `stored`) must be there.
+then N concurrent anonymous voters (asyncio tasks, each a browser of its own: its own httpx
+client, cookie jar and keep-alive connection) run the voting page's loop for a bounded time:
+next item, its clip, the vote. A voter who has judged every clip makes way for a new one.
+Afterwards the votes in the database are counted: every acknowledged vote (a 200 that said
+`stored`) must be there.
 
 The study's clips are random bytes of a real clip's size (`--clip-bytes`): voting never reads
 a clip's content, and building hundreds of real clips would need hundreds of drives. Every
@@ -21,11 +22,13 @@ import argparse
 import asyncio
 import base64
 import hashlib
+import importlib.util
 import json
 import os
 import random
 import secrets
 import socket
+import ssl
 import subprocess
 import sys
 import tempfile
@@ -37,6 +40,8 @@ from typing import Any
 REPO = Path(__file__).resolve().parents[2]
 START_TIMEOUT_S = 120.0
 REAL_CLIP_BYTES = 52_224  # a 20 s clip of the paper track (payload_bytes of a built study)
+# A voter asks one thing at a time (next, its clip, the vote): one keep-alive connection.
+VOTER_CONNECTIONS = 1
 
 
 def free_port() -> int:
@@ -127,8 +132,8 @@ def percentile(values: list[float], q: float) -> float | None:
     return v[min(len(v) - 1, round(q / 100 * (len(v) - 1)))]
 
 
-def tree_cpu_s(root: int) -> float:
-    """User + system CPU seconds of a process and its children (Linux /proc)."""
+def _tree(root: int) -> dict[int, float]:
+    """A process and its descendants: pid -> user + system CPU seconds (Linux /proc)."""
     tick = os.sysconf("SC_CLK_TCK")
     stats: dict[int, tuple[int, float]] = {}
     for entry in Path("/proc").iterdir():
@@ -139,7 +144,7 @@ def tree_cpu_s(root: int) -> float:
         except OSError:
             continue
         stats[int(entry.name)] = (int(fields[1]), (int(fields[11]) + int(fields[12])) / tick)
-    keep, total = {root}, 0.0
+    keep = {root}
     changed = True
     while changed:
         changed = False
@@ -147,12 +152,43 @@ def tree_cpu_s(root: int) -> float:
             if ppid in keep and pid not in keep:
                 keep.add(pid)
                 changed = True
-    for pid in keep:
-        total += stats.get(pid, (0, 0.0))[1]
-    return total
+    return {pid: stats.get(pid, (0, 0.0))[1] for pid in keep}
+
+
+def tree_cpu_s(root: int) -> float:
+    """User + system CPU seconds of a process and its children (Linux /proc)."""
+    return sum(_tree(root).values())
+
+
+def cpu_wait_s(pids: set[int] | list[int]) -> float:
+    """Seconds the threads of these processes spent runnable but waiting for a CPU (the
+    run-queue time of /proc/PID/task/TID/schedstat): what a process starved by other
+    work "waits", as against one that sleeps on a lock or on I/O. Threads that ended
+    before the call are not counted: a lower bound. 0 where /proc has no schedstat."""
+    total_ns = 0
+    for pid in pids:
+        try:
+            tasks = list(Path(f"/proc/{pid}/task").iterdir())
+        except OSError:
+            continue
+        for task in tasks:
+            try:
+                total_ns += int((task / "schedstat").read_text().split()[1])
+            except (OSError, IndexError, ValueError):
+                continue
+    return total_ns / 1e9
+
+
+def _no_sniffio_search() -> None:
+    """httpcore imports sniffio on every request and falls back to asyncio when it is not
+    installed; the failed import searches all of sys.path each time, a tenth of this
+    process's CPU with 200 voters. Marked absent, the import fails at once."""
+    if importlib.util.find_spec("sniffio") is None:
+        sys.modules.setdefault("sniffio", None)  # type: ignore[arg-type]
 
 
 async def run_voters(base: str, voters: int, seconds: float, think_s: float) -> dict[str, Any]:
+    _no_sniffio_search()
     import httpx
 
     deadline = time.monotonic() + seconds
@@ -161,19 +197,26 @@ async def run_voters(base: str, voters: int, seconds: float, think_s: float) -> 
     repeats = 0
     refused: dict[int, int] = {}
     errors = 0
+    error_kinds: dict[str, int] = {}  # exception class -> count (a timeout, a closed socket)
     voter_count = 0
 
     rng = random.Random(0)
+    # Each voter is a browser of its own: its own client, so its own cookie jar and its own
+    # keep-alive connection. Not one client for all: httpcore's pool scans all its
+    # connections for each one it checks on every request (quadratic in the pool), and with
+    # 200 voters that scan took most of this process's core, so the latencies were the
+    # voters' own queue (README, "Turing test", "Load"). What made 200 clients cost seconds
+    # was loading the CA bundle for each; they share one SSL context instead (loopback is
+    # plain HTTP anyway).
+    tls = ssl.create_default_context()
 
-    # One client for all voters (making 200 clients costs seconds of CPU). Each voter sends
-    # its own Cookie header, which wins over the client's shared jar; a new voter sends a
-    # neutral one, so that it is not taken for the last voter the jar saw.
-    client = httpx.AsyncClient(
-        base_url=base,
-        timeout=30.0,
-        limits=httpx.Limits(max_connections=voters * 2, max_keepalive_connections=voters * 2),
-    )
-    newcomer = {"Cookie": "new=1"}
+    def browser() -> httpx.AsyncClient:
+        return httpx.AsyncClient(
+            base_url=base,
+            timeout=30.0,
+            verify=tls,
+            limits=httpx.Limits(max_connections=VOTER_CONNECTIONS),
+        )
 
     async def one_voter() -> None:
         nonlocal acks, repeats, errors, voter_count
@@ -181,48 +224,49 @@ async def run_voters(base: str, voters: int, seconds: float, think_s: float) -> 
         await asyncio.sleep(rng.uniform(0, think_s))
         while time.monotonic() < deadline:
             voter_count += 1
-            try:
-                r = await client.post("/api/start", json={}, headers=newcomer)
-                if r.status_code != 200:
-                    refused[r.status_code] = refused.get(r.status_code, 0) + 1
-                    await asyncio.sleep(0.5)
-                    continue
-                cookie = {"Cookie": f"drivelab_voter={r.cookies['drivelab_voter']}"}
-                while time.monotonic() < deadline:
-                    t0 = time.perf_counter()
-                    r = await client.get("/api/next", headers=cookie)
-                    lat["next"].append(time.perf_counter() - t0)
-                    nxt = r.json()
-                    if not nxt["item"]:
-                        break
-                    t0 = time.perf_counter()
-                    r = await client.get(f"/api/clips/{nxt['clips'][0]}", headers=cookie)
-                    lat["clip"].append(time.perf_counter() - t0)
-                    if think_s:
-                        # Watching the clip: a person takes this long (randomised).
-                        await asyncio.sleep(think_s * rng.uniform(0.5, 1.5))
-                    t0 = time.perf_counter()
-                    r = await client.post(
-                        "/api/votes", json={"item": nxt["item"], "answer": "person"}, headers=cookie
-                    )
-                    lat["vote"].append(time.perf_counter() - t0)
-                    if r.status_code == 200:
-                        if r.json()["stored"]:
-                            acks += 1
-                        else:
-                            repeats += 1
-                    else:
+            # A newcomer is a new browser: an empty cookie jar.
+            async with browser() as client:
+                try:
+                    r = await client.post("/api/start", json={})
+                    if r.status_code != 200:
                         refused[r.status_code] = refused.get(r.status_code, 0) + 1
-                        retry = float(r.headers.get("retry-after", "1"))
-                        await asyncio.sleep(min(retry, max(0.0, deadline - time.monotonic())))
-            except httpx.HTTPError:
-                errors += 1
+                        await asyncio.sleep(0.5)
+                        continue
+                    while time.monotonic() < deadline:
+                        t0 = time.perf_counter()
+                        r = await client.get("/api/next")
+                        lat["next"].append(time.perf_counter() - t0)
+                        nxt = r.json()
+                        if not nxt["item"]:
+                            break
+                        t0 = time.perf_counter()
+                        r = await client.get(f"/api/clips/{nxt['clips'][0]}")
+                        lat["clip"].append(time.perf_counter() - t0)
+                        if think_s:
+                            # Watching the clip: a person takes this long (randomised).
+                            await asyncio.sleep(think_s * rng.uniform(0.5, 1.5))
+                        t0 = time.perf_counter()
+                        r = await client.post(
+                            "/api/votes", json={"item": nxt["item"], "answer": "person"}
+                        )
+                        lat["vote"].append(time.perf_counter() - t0)
+                        if r.status_code == 200:
+                            if r.json()["stored"]:
+                                acks += 1
+                            else:
+                                repeats += 1
+                        else:
+                            refused[r.status_code] = refused.get(r.status_code, 0) + 1
+                            retry = float(r.headers.get("retry-after", "1"))
+                            left = max(0.0, deadline - time.monotonic())
+                            await asyncio.sleep(min(retry, left))
+                except httpx.HTTPError as exc:
+                    errors += 1
+                    kind = type(exc).__name__
+                    error_kinds[kind] = error_kinds.get(kind, 0) + 1
 
     started = time.monotonic()
-    try:
-        await asyncio.gather(*(one_voter() for _ in range(voters)))
-    finally:
-        await client.aclose()
+    await asyncio.gather(*(one_voter() for _ in range(voters)))
     wall = time.monotonic() - started
     ms = {k: [x * 1000 for x in v] for k, v in lat.items()}
     return {
@@ -231,6 +275,7 @@ async def run_voters(base: str, voters: int, seconds: float, think_s: float) -> 
         "repeats": repeats,
         "refused": {str(k): v for k, v in sorted(refused.items())},
         "errors": errors,
+        "error_kinds": dict(sorted(error_kinds.items())),
         "voter_sessions": voter_count,
         "latency_ms": {
             k: {
@@ -300,6 +345,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
             print(f"voting: {args.voters} voters for {args.seconds:g} s on :{port}",
                   file=sys.stderr)  # fmt: skip
             cpu0 = tree_cpu_s(proc.pid)
+            server_pids = set(_tree(proc.pid))
+            wait0 = cpu_wait_s(server_pids), cpu_wait_s([os.getpid()])
             client_cpu0, wall0 = time.process_time(), time.monotonic()
             run = asyncio.run(
                 run_voters(
@@ -307,6 +354,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
                 )
             )
             server_cpu_s = tree_cpu_s(proc.pid) - cpu0
+            server_wait_s = cpu_wait_s(server_pids) - wait0[0]
+            client_wait_s = cpu_wait_s([os.getpid()]) - wait0[1]
             # The voters' own CPU: one asyncio process playing 200 browsers can be the
             # bottleneck on a small machine; then the latencies are the client's queue.
             client_cpu_s = time.process_time() - client_cpu0
@@ -336,6 +385,11 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         # Cores used over the run: the server's processes, and the voters' (this process).
         "server_cpu_core_share": round(server_cpu_s / window_s, 3),
         "client_cpu_core_share": round(client_cpu_s / window_s, 3),
+        # Seconds per second that threads were ready to run but waited for a CPU, summed
+        # over threads (so it can pass the cores): large beside the cores used, the
+        # processes were starved by other work on the machine rather than idle.
+        "server_cpu_wait_core_share": round(server_wait_s / window_s, 3),
+        "client_cpu_wait_core_share": round(client_wait_s / window_s, 3),
         **run,
         "load_average": [round(x, 2) for x in os.getloadavg()],
         "cpus": os.cpu_count(),

@@ -9,6 +9,7 @@ database (every API process sees every vote). The admin side and the tests use
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import hmac
 import random
@@ -16,14 +17,15 @@ import secrets
 import threading
 import time
 from collections import OrderedDict
+from collections.abc import Iterator
 from dataclasses import dataclass
 from typing import Any
 
-from sqlalchemy import text
+from sqlalchemy import Connection, text
 
 from backend.exceptions import Conflict, Invalid, NotFound
 from backend.studies.crud import HUMAN_TRUTHS, PAIR_ANSWERS, SINGLE_ANSWERS, token_hash
-from db.engine import Database
+from db.engine import Database, is_sqlite
 from db.models import utcnow
 
 STUDY_TTL_S = 1.0
@@ -81,6 +83,15 @@ class VoteStore:
         self._items = _LRU(1000)  # study id -> {public id: ItemRow}
         self._voters = _LRU(MAX_CACHED)  # (study id, token hash) -> (voter id)
         self._orders = _LRU(MAX_CACHED)  # voter id -> [item ids]
+        # On SQLite, one writer per process at a time. SQLite has one write lock, and a
+        # connection that finds it taken polls it, sleeping up to 100 ms between tries, so
+        # with dozens of request threads contending, the lock sat free while its waiters
+        # slept (measured in the README, "Turing test", "Load"). Queued on this lock, the
+        # next thread goes the moment the last one committed; only the other API processes'
+        # writers are left to poll. PostgreSQL locks rows, not the database: no queue there.
+        self.write_lock: contextlib.AbstractContextManager[Any] = (
+            threading.Lock() if is_sqlite(db.engine) else contextlib.nullcontext()
+        )
 
     def forget(self, slug: str) -> None:
         """Drop a study's cached row (its status changed)."""
@@ -192,11 +203,17 @@ class VoteStore:
 
     # -- writes ------------------------------------------------------------------------
 
+    @contextlib.contextmanager
+    def _write(self) -> Iterator[Connection]:
+        """One write transaction (BEGIN IMMEDIATE on SQLite), committed when the block ends."""
+        with self.write_lock, self.db.write_engine.begin() as conn:
+            yield conn
+
     def new_voter(self, study: StudyRow, address: str) -> tuple[int, str]:
         token = secrets.token_urlsafe(24)
         h = token_hash(token)
         addr = hmac.new(study.secret.encode(), address.encode(), hashlib.sha256).hexdigest()
-        with self.db.write_engine.begin() as conn:
+        with self._write() as conn:
             conn.execute(
                 text(
                     "INSERT INTO study_voters (study_id, token_hash, label, address_hash,"
@@ -225,7 +242,7 @@ class VoteStore:
             correct = answer == item.human_side
         params = {"sid": study.id, "iid": item.id, "vid": voter_id, "a": answer, "c": correct,
                   "r": response_s, "t": utcnow().replace(tzinfo=None)}  # fmt: skip
-        with self.db.write_engine.begin() as conn:
+        with self._write() as conn:
             # One statement on both stores: taken only while the study is open (whatever a
             # cache says), and a repeat hits the unique key and inserts nothing.
             stored = conn.execute(

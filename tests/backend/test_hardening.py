@@ -189,6 +189,20 @@ def test_evaluation_202_is_the_evaluation_and_its_job_carries_the_run(
     assert client.get(r.headers["location"]).json()["status"] == "cancelled"
 
 
+@SQLITE_ONLY
+def test_evaluation_on_another_road_without_the_human_band(client: TestClient) -> None:
+    """What `drivelab reproduce` sends through the service for a generalization drive."""
+    run = _run(client)
+    body = {"rounds": 1, "track": "gen314", "layout": "gaussian", "layout_seed": 3,
+            "random_starts": True, "human_band": False}  # fmt: skip
+    r = client.post(f"/api/runs/{run['id']}/evaluations", json=body)
+    assert r.status_code == 202, r.text
+    job = client.get(f"/api/jobs/{r.json()['job_id']}").json()
+    assert {k: job["params"][k] for k in body} == body
+    bad = client.post(f"/api/runs/{run['id']}/evaluations", json={"human_band": "maybe"})
+    assert bad.status_code == 422 and bad.json()["detail"][0]["loc"][-1] == "human_band"
+
+
 def test_tags_note_archive_filters_and_metric_sort(client: TestClient) -> None:
     a, b, c = (_run(client, n) for n in ("a", "b", "c"))
     eid = a["experiment_id"]

@@ -11,10 +11,12 @@ one with other options.
 
 from __future__ import annotations
 
+import contextlib
 import os
 import re
 import secrets
 import shutil
+import signal
 import socket
 import subprocess
 import sys
@@ -75,11 +77,15 @@ class LiveServer:
     def stop(self) -> None:
         if self.process.poll() is None:
             self.process.terminate()
-            try:
+            with contextlib.suppress(subprocess.TimeoutExpired):
                 self.process.wait(timeout=20)
-            except subprocess.TimeoutExpired:
-                self.process.kill()
-                self.process.wait(timeout=10)
+        # The server runs in a session of its own: whatever of it is left (an API process or
+        # worker whose parent was killed, a server that did not stop in time) goes with it,
+        # so that no orphan outlives the tests.
+        with contextlib.suppress(ProcessLookupError, PermissionError):
+            os.killpg(self.process.pid, signal.SIGKILL)
+        with contextlib.suppress(subprocess.TimeoutExpired):
+            self.process.wait(timeout=10)
 
 
 def new_server(home: Path, *, seed: bool = False, workers: int = 1) -> LiveServer:
@@ -105,7 +111,9 @@ def new_server(home: Path, *, seed: bool = False, workers: int = 1) -> LiveServe
         args += ["--scene-port", str(port + 1)]
     log_path = home / "serve.log"
     log = log_path.open("wb")
-    process = subprocess.Popen(args, cwd=REPO, env=env, stdout=log, stderr=subprocess.STDOUT)
+    process = subprocess.Popen(
+        args, cwd=REPO, env=env, stdout=log, stderr=subprocess.STDOUT, start_new_session=True
+    )
     server = LiveServer(f"http://127.0.0.1:{port}", token, home, port, port + 1, process, log_path)
     deadline = time.monotonic() + START_TIMEOUT_S
     while time.monotonic() < deadline:

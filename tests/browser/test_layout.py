@@ -20,7 +20,7 @@ from tests.browser.conftest import LiveServer, screenshot, watched_page
 LAPTOP = {"width": 1280, "height": 800}
 PHONE = {"viewport": {"width": 390, "height": 844}, "is_mobile": True, "has_touch": True}
 MAIN_PAGES = ["/overview", "/new", "/compare?runs={run}", "/human", "/demos", "/drive",
-              "/studies", "/run?id={run}"]  # fmt: skip
+              "/studies", "/reports", "/run?id={run}"]  # fmt: skip
 
 # What sticks out past the right edge (the widest few), for the failure message.
 OVERFLOW = """() => {

@@ -44,6 +44,15 @@ def test_variants_without_a_learner_option_are_skipped_with_the_reason() -> None
     assert not [e for e in plan.runnable_evaluations() if e.training in skipped_ids]
 
 
+def test_the_real_learner_runs_every_group_incl_the_lookahead_one() -> None:
+    plan = build_plan(PAPER)  # the fields of workers.rl.config.TrainConfig
+    assert not [t.id for t in plan.trainings if t.skipped]
+    look = [t for t in plan.trainings if t.group == "fov-lookahead"]
+    assert sorted(t.seed for t in look) == [1, 2, 3]
+    config = TrainConfig.from_dict(train_config_dict(plan, look[0]))
+    assert config.lookahead_features is True and config.sensor_range_m == 300.0
+
+
 def test_every_runnable_training_is_a_valid_train_config() -> None:
     plan = build_plan(PAPER)  # the real learner's fields
     for t in plan.runnable_trainings():

@@ -59,8 +59,8 @@ def test_lists_and_serves_reports(app_and_root) -> None:
     png = admin.get("/reports/quick-2/fig7.png")
     assert png.status_code == 200 and png.content == PNG
     assert png.headers["content-type"] == "image/png"
-    listing = admin.get("/reports/")
-    assert listing.status_code == 200 and "/reports/quick-1/report.html" in listing.text
+    listing = admin.get("/reports/", follow_redirects=False)  # the dashboard's page now
+    assert listing.status_code == 308 and listing.headers["location"] == "/reports"
 
 
 def test_admin_only(app_and_root) -> None:

@@ -18,6 +18,9 @@ const STEER_RATE_PER_S = 2.2; // keyboard steering ramps to full lock in about 0
 const STEER_RETURN_PER_S = 3.5; // and back to straight a little faster
 const PEDAL_RATE_PER_S = 3.0;
 const MAX_PIXELS = 360_000; // drawn pixels at most: software WebGL pays for each one
+const MIN_PIXELS = 180_000; // while frames are slow the budget drops, down to this (half)
+const SLOW_FPS = 24; // below this (over one second) the pixel budget drops by a quarter
+const FAST_FPS = 40; // above this it grows back
 const INPUT_MS = 20; // the keyboard and gamepad are read at 50 Hz
 const RESEND_MS = 100; // controls are sent on change, and at least this often
 const RECONNECT_DELAYS_MS = [500, 1000, 2000, 4000, 8000];
@@ -39,7 +42,10 @@ const overlayText = $("overlay-text");
 const goBtn = $("go");
 const reconnectBtn = $("reconnect");
 
-const stats = { frames: 0, fps: 0, states: 0, latencies_ms: [], late_ms: [], connected: false };
+// latencies_ms: key press -> the end of the frame callback that drew the first state with its
+// controls; shown_latencies_ms: -> the start of the frame after it (the browser had taken the
+// drawn frame by then); pixels: what the chase view draws now.
+const stats = { frames: 0, fps: 0, states: 0, latencies_ms: [], shown_latencies_ms: [], late_ms: [], connected: false, pixels: 0 };
 window.driveStats = stats; // read by the browser tests and the benchmark
 
 let choices = null;
@@ -143,9 +149,15 @@ function sendControls(now) {
   if (pending && pending.seq === null) pending.seq = seq;
 }
 
+let shownInput = "";
 function showInput() {
   const s = controls.steering;
   const t = controls.torque;
+  // The page's DOM is repainted only when something on it changes (software compositing
+  // pays for every repaint over the chase view).
+  const key = `${s.toFixed(3)} ${t.toFixed(3)}`;
+  if (key === shownInput) return;
+  shownInput = key;
   $("input-steering").textContent = `${s >= 0 ? "+" : ""}${s.toFixed(2)}`;
   $("input-torque").textContent = `${t >= 0 ? "+" : ""}${t.toFixed(2)}`;
   // Bars grow from the middle: steering left is drawn to the left.
@@ -177,7 +189,19 @@ function displayedPose(now) {
   };
 }
 
-let frameTimes = [];
+let frameTimes = []; // frames drawn in the last second
+let callbackTimes = []; // frame callbacks in the last second (drawn or not: the pace the browser allows)
+let pixelBudget = MAX_PIXELS;
+let lastBudgetCheck = 0;
+let drawnPose = null; // the pose of the last frame drawn (a frame with the same pose is skipped)
+let needsDraw = true;
+let shownPending = null; // a measured key press whose frame was drawn, until the next frame
+const hudText = new Map();
+function setHud(id, text) {
+  if (hudText.get(id) === text) return;
+  hudText.set(id, text);
+  $(id).textContent = text;
+}
 let lastPadCheck = 0;
 let padCount = 0;
 // The controls are read and sent on their own clock, not per frame: a slow frame (software
@@ -198,27 +222,59 @@ function inputTick() {
 }
 setInterval(inputTick, INPUT_MS);
 
+function samePose(a, b) {
+  return a && b && a.x === b.x && a.y === b.y && a.heading_rad === b.heading_rad;
+}
+
+// Software WebGL: a smaller picture when frames are slow, a sharper one when they are fast.
+function adaptPixels(now) {
+  if (now - lastBudgetCheck < 1000) return;
+  lastBudgetCheck = now;
+  let next = pixelBudget;
+  const pace = callbackTimes.length;
+  if (pace < SLOW_FPS) next = Math.max(MIN_PIXELS, pixelBudget * 0.75);
+  else if (pace > FAST_FPS) next = Math.min(MAX_PIXELS, pixelBudget * 1.25);
+  if (next !== pixelBudget) {
+    pixelBudget = next;
+    view.setMaxPixels(pixelBudget);
+    needsDraw = true;
+  }
+  stats.pixels = view.drawnPixels;
+}
+
 function frame(now) {
+  if (shownPending !== null) {
+    stats.shown_latencies_ms.push(performance.now() - shownPending);
+    shownPending = null;
+  }
   showInput();
   if (view) {
     const pose = displayedPose(now);
     if (pose) view.setPose(pose);
-    view.render();
-    stats.frames += 1;
-    frameTimes.push(now);
+    const draw = needsDraw || (pose && !samePose(pose, drawnPose));
+    if (draw) {
+      view.render();
+      needsDraw = false;
+      drawnPose = pose;
+      stats.frames += 1;
+      frameTimes.push(now);
+    }
+    callbackTimes.push(now);
+    while (callbackTimes.length && now - callbackTimes[0] > 1000) callbackTimes.shift();
     while (frameTimes.length && now - frameTimes[0] > 1000) frameTimes.shift();
     stats.fps = frameTimes.length;
-    $("hud-fps").textContent = `${stats.fps} fps`;
+    setHud("hud-fps", `${stats.fps} fps`);
     if (pose) {
-      const speed = $("hud-speed");
-      speed.textContent = `${Math.round(pose.speed_kmh)} km/h`;
-      speed.classList.toggle("over", pose.speed_kmh > 100.5);
+      setHud("hud-speed", `${Math.round(pose.speed_kmh)} km/h`);
+      $("hud-speed").classList.toggle("over", pose.speed_kmh > 100.5);
     }
     // The first frame drawn after the state that applied the key press shows its effect.
-    if (pending && pending.ackedAt !== null) {
-      stats.latencies_ms.push(now - pending.t);
+    if (draw && pending && pending.ackedAt !== null) {
+      stats.latencies_ms.push(performance.now() - pending.t);
+      shownPending = pending.t;
       pending = null;
     }
+    if (running) adaptPixels(now);
   }
   requestAnimationFrame(frame);
 }
@@ -231,10 +287,16 @@ async function ensureView(plan) {
   if (plan.layout_seed) query.layout_seed = plan.layout_seed;
   const geometry = await api.get(`/api/tracks/${encodeURIComponent(plan.track)}/geometry`, query);
   if (view) view.dispose();
-  view = createRoad3D(canvas, geometry, { camera: "chase", maxPixels: MAX_PIXELS });
+  // flatUnlit: the same picture, without per-pixel lighting of the ground and road.
+  view = createRoad3D(canvas, geometry, { camera: "chase", maxPixels: pixelBudget, flatUnlit: true });
   viewPlace = place;
+  needsDraw = true;
 }
-new ResizeObserver(() => view && view.resize()).observe(canvas);
+new ResizeObserver(() => {
+  if (!view) return;
+  view.resize();
+  needsDraw = true;
+}).observe(canvas);
 
 // -- the session ---------------------------------------------------------------------------
 function savedSessions() {
@@ -398,9 +460,9 @@ async function onMessage(msg) {
     to = msg;
     arrivedAt = now;
     if (pending && pending.seq !== null && msg.ack >= pending.seq && pending.ackedAt === null) pending.ackedAt = now;
-    $("hud-round").textContent = roundName(msg.round);
-    $("hud-lap").textContent = `lap ${msg.lap + 1}`;
-    $("hud-progress").textContent = `${Math.round(msg.progress * 100)} %`;
+    setHud("hud-round", roundName(msg.round));
+    setHud("hud-lap", `lap ${msg.lap + 1}`);
+    setHud("hud-progress", `${Math.round(msg.progress * 100)} %`);
     return;
   }
   if (msg.type === "round_end") {

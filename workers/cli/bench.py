@@ -14,6 +14,7 @@ BENCHMARKS: dict[str, str] = {
     "sim": "workers.sim.bench",  # simulator steps/s, single and batched
     "gp": "workers.gp.bench",  # GP fit time and accuracy against exact scikit-learn
     "rl": "workers.rl.bench",  # PPO-MDN from scratch: learning curve and evaluation
+    "update": "workers.rl.bench_update",  # one PPO update, fp32 against bf16 autocast
     "api": "backend.bench",  # the service under a poll storm
     "drive": "backend.drive.bench",  # drive page: key-to-frame latency, fps, CPU per session
     "voting": "backend.studies.bench",  # Turing test: concurrent voters, p99, nothing lost

@@ -48,6 +48,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     )  # fmt: skip
     add_place_flags(synth)
     synth.add_argument("--seed", type=int, default=0, help="seed of the sessions (default 0)")
+    synth.add_argument(
+        "--lookahead-m", type=float, default=None, metavar="M",
+        help="participants know the road only this far ahead (default: the whole layout)",
+    )  # fmt: skip
     synth.set_defaults(func=_synth)
 
     imp = cmds.add_parser("import", help="validate a CSV of drives and add it to a folder")
@@ -93,7 +97,8 @@ def _synth(args: argparse.Namespace) -> int:
             bar.update(round(frac * 100, 1) - bar.n)
 
         drives = synthesize(profiles, practice_rounds=args.practice, rounds=args.rounds,
-                            seed=args.seed, progress=progress, **place_kwargs(args))  # fmt: skip
+                            seed=args.seed, progress=progress, lookahead_m=args.lookahead_m,
+                            **place_kwargs(args))  # fmt: skip
     for p in profiles:
         write_drives([d for d in drives if d.driver == p.name], out / f"{p.name}.csv")
     choice = select_expert(drives)

@@ -36,15 +36,18 @@ def record_session(
     rounds: int = SESSION_ROUNDS,
     seed: int = 0,
     progress: Callable[[float], None] | None = None,
+    lookahead_m: float | None = None,
 ) -> list[Drive]:
-    """One participant's session, split into rounds at the start line."""
+    """One participant's session, split into rounds at the start line. `lookahead_m`: how
+    far ahead the participant knows the road (None: the whole layout, as ever; see
+    `workers.human.plan`); a limited one is recorded in each drive's meta."""
     if rounds < 1 or practice_rounds < 0:
         raise ValueError("rounds must be >= 1 and practice_rounds >= 0")
     total = practice_rounds + rounds
     t = get_track(track)
     lay = get_layout(layout, t, layout_seed)
     rng = np.random.default_rng(seed)
-    plan = plan_session(t, lay, profile, total, rng)
+    plan = plan_session(t, lay, profile, total, rng, lookahead_m)
     driver = SyntheticDriver(profile, t, plan, rng)
     env = DrivingEnv(t, lay, max_rounds=total)
     start_d, _ = plan.at(0.0)
@@ -78,6 +81,8 @@ def record_session(
         samples["t_s"] -= samples["t_s"][0]
         completed = r < total - 1 or end_reason == "rounds_completed"
         meta = {"seed": str(seed), "profile": profile.name}
+        if lookahead_m is not None:
+            meta["lookahead_m"] = f"{lookahead_m:g}"
         if not completed or (end_reason != "rounds_completed" and sel[-1]):
             meta["end_reason"] = end_reason
         drives.append(
@@ -105,8 +110,10 @@ def synthesize(
     rounds: int = SESSION_ROUNDS,
     seed: int = 0,
     progress: Progress | None = None,
+    lookahead_m: float | None = None,
 ) -> list[Drive]:
-    """Sessions of every participant; participant i uses seed + i."""
+    """Sessions of every participant; participant i uses seed + i. `lookahead_m`: as in
+    `record_session` (None: the whole layout known)."""
     out: list[Drive] = []
     n = len(participants)
     for i, profile in enumerate(participants):
@@ -116,8 +123,9 @@ def synthesize(
                 progress((i + frac) / n, f"{name} driving")
 
         out += record_session(
-            profile, track, layout, layout_seed, practice_rounds, rounds, seed + i, part
-        )
+            profile, track, layout, layout_seed, practice_rounds, rounds, seed + i, part,
+            lookahead_m,
+        )  # fmt: skip
         if progress is not None:
             progress((i + 1) / n, f"{profile.name} done")
     return out

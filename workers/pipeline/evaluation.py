@@ -96,17 +96,18 @@ class EvalResult:
 
 def evaluation_env(
     track: str, layout: str, layout_seed: int | None, rounds: int,
-    sensor_range_m: float | None = None,
+    sensor_range_m: float | None = None, lookahead_features: bool = False,
 ) -> Any:  # fmt: skip
     """The one-car env an evaluation drives: no reward, room for `rounds` rounds, and no
     autoreset (a crash ends an attempt; `workers.rl.evaluate.drive` starts the next).
-    `sensor_range_m`: the field of view the policy learned with (default: the sim's)."""
+    `sensor_range_m`: the field of view the policy learned with (default: the sim's);
+    `lookahead_features`: whether its state had the road data past the sensor (317 values)."""
     import workers.sim as sim
 
     extra = {} if sensor_range_m is None else {"sensor_range_m": float(sensor_range_m)}
     return sim.BatchedDrivingEnv(
         1, track=track, layout=layout, layout_seed=layout_seed, max_rounds=rounds,
-        autoreset_mode="disabled", **extra,
+        autoreset_mode="disabled", lookahead_features=bool(lookahead_features), **extra,
     )  # fmt: skip
 
 
@@ -377,9 +378,10 @@ def evaluate_checkpoint(
         experts = Path(cache_dir) / "experts" if cache_dir is not None else None
         band = road_band(*place, expert_seed=int(getattr(config, "expert_seed", 0)),
                          chosen_on=own, cache_dir=experts, progress=progress)  # fmt: skip
-    # The policy sees the world through the sensor it learned with.
+    # The policy sees the world through the sensor (and the look-ahead) it learned with.
     env = evaluation_env(track, layout, layout_seed, rounds,
-                         getattr(config, "sensor_range_m", None))  # fmt: skip
+                         getattr(config, "sensor_range_m", None),
+                         getattr(config, "lookahead_features", False))  # fmt: skip
     result = evaluate_policy(policy, env, band, rounds, mode, seed, fit_gp, random_starts)
     if scorecard:
         from workers.pipeline.scorecard import evaluation_scorecard

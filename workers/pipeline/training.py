@@ -48,6 +48,7 @@ def training_env(config: TrainConfig, reward_fn: Any, num_envs: int | None = Non
         max_rounds=config.max_rounds,
         autoreset_mode="disabled",
         sensor_range_m=config.sensor_range_m,
+        lookahead_features=config.lookahead_features,
     )
 
 
@@ -180,7 +181,8 @@ def pooled_setup(
     rewards = [DrivingReward(e.reference.paths(config.reward.mode), config.reward) for e in used]  # type: ignore[union-attr]
     env = PooledDrivingEnv(config.num_envs, roads, rewards, w, config.max_rounds,
                            autoreset_mode="disabled",
-                           sensor_range_m=config.sensor_range_m)  # fmt: skip
+                           sensor_range_m=config.sensor_range_m,
+                           lookahead_features=config.lookahead_features)  # fmt: skip
     record = {
         "roads": [r.key for r in roads],
         "weights": [float(x) for x in w],

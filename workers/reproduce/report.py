@@ -326,7 +326,8 @@ def render_html(doc: dict[str, Any]) -> str:
     notes = "".join(f"<li>{_e(n)}</li>" for n in doc["notes"])
     t, lead = doc["tables"], ("variant", "mode", "seeds")
     return f"""<!doctype html><html lang=en><head><meta charset=utf-8>
-<title>{_e(doc["title"])} ({_e(p["name"])})</title><style>{CSS}</style></head><body>
+<title>{_e(doc["title"])} ({_e(p["name"])})</title><link rel=icon href="data:,">
+<style>{CSS}</style></head><body>
 <h1>Reproducing the paper — profile <code>{_e(p["name"])}</code></h1>
 <p class=synthetic><b>Synthetic data.</b> {_e(doc["data_note"])}.
 Profile: {_e(p["description"])}.</p>

@@ -38,9 +38,11 @@ PRESETS: dict[str, dict[str, Any]] = {
     # The same algorithm and hyperparameters with the update's MLP trunks in bf16 (heads,
     # log-probs and losses in fp32); its speed-up is in the README (Learning).
     "paper-bf16": {"bf16_autocast": True},
-    # drivelab's default: paper-bf16, the drivelab reward (the paper's + the speed-cap term,
-    # workers/rewards/config.py) and a KL limit of 0.02 per update (CleanRL's target_kl).
-    "drivelab": {"bf16_autocast": True, "target_kl": 0.02},
+    # drivelab's default: the paper's learner in fp32, the drivelab reward (the paper's + the
+    # speed-cap term, workers/rewards/config.py) and a KL limit of 0.02 per update (CleanRL's
+    # target_kl). fp32: bf16 autocast is slower on CPUs without native bf16 (`drivelab bench
+    # update`; README, Learning).
+    "drivelab": {"target_kl": 0.02},
 }
 # The reward preset (workers.rewards.config) each bench preset trains with.
 REWARD_PRESETS = {"paper": "paper", "paper-bf16": "paper", "drivelab": "drivelab"}
@@ -141,7 +143,8 @@ def run_seed(args: argparse.Namespace, seed: int, out: Path, command: str) -> di
     if args.resume is not None:
         trainer.load(args.resume)
     band = trainer.human_band
-    eval_env = evaluation_env(config.track, config.layout, config.layout_seed, args.eval_rounds)
+    eval_env = evaluation_env(config.track, config.layout, config.layout_seed, args.eval_rounds,
+                              config.sensor_range_m, config.lookahead_features)  # fmt: skip
     returns: list[float] = []
 
     def evaluate_point(trainer: Any) -> dict[str, Any]:
@@ -188,7 +191,8 @@ def run_seed(args: argparse.Namespace, seed: int, out: Path, command: str) -> di
                        metrics_rows=read_metrics(out / "metrics.jsonl"))  # fmt: skip
     final: dict[str, Any] = {}
     results: dict[str, Any] = {}
-    env = evaluation_env(config.track, config.layout, config.layout_seed, args.rounds)
+    env = evaluation_env(config.track, config.layout, config.layout_seed, args.rounds,
+                         config.sensor_range_m, config.lookahead_features)  # fmt: skip
     for mode in ("deterministic", "stochastic"):
         res = evaluate_policy(trainer.policy, env, band, args.rounds, mode, seed=0)  # type: ignore[arg-type]
         comparison_png(res, band, out / f"comparison_{mode}.png", title=f"agent ({mode})")

@@ -24,12 +24,16 @@ import torch
 from workers.errors import UserError
 from workers.rl.config import TrainConfig
 from workers.rl.networks import MDNActorCritic
+from workers.sim.observation import state_size
 
 FORMAT = "drivelab.ppo_mdn/1"
 
 
 def policy_from_config(config: TrainConfig) -> MDNActorCritic:
+    """The networks a config trains; the input is the env's state (310, 317 with the
+    look-ahead features; a checkpoint without the field is a 310-input one)."""
     return MDNActorCritic(
+        obs_dim=state_size(config.lookahead_features),
         n_components=config.n_components,
         hidden_sizes=config.hidden_sizes,
         max_variance=config.max_variance,

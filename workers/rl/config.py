@@ -54,6 +54,7 @@ class TrainConfig:
     layout_bank_seeds: int = 4  # seeds per generated layout of the pool (1000, 1001, ...)
     max_rounds: int = 2  # truncation: two completed rounds
     sensor_range_m: float = RANGE_M  # the field of view: rays and obstacle features (paper: 300)
+    lookahead_features: bool = False  # add curvature and next barricade beyond the sensor (317 in)
     reward: RewardConfig = field(default_factory=lambda: RewardConfig(mode="stochastic"))
     reference_path: str | None = None  # HumanReference .npz or expert folder; None: build
     expert_seed: int = 0  # seed of the synthetic expert's session and of its GP sample paths

@@ -70,6 +70,13 @@ class Trainer:
             raise ValueError(f"env has {self.num_envs} cars but config.num_envs={config.num_envs}")
         torch.manual_seed(config.seed)
         self.policy = policy_from_config(config)
+        space = getattr(env, "single_observation_space", None)
+        if space is not None and space.shape != (self.policy.obs_dim,):
+            raise ValueError(
+                f"env states have shape {space.shape} but the policy takes "
+                f"{self.policy.obs_dim} values; build the env with "
+                f"lookahead_features={config.lookahead_features}"
+            )
         self.optimizer = torch.optim.Adam(
             self.policy.parameters(), lr=config.learning_rate, eps=1e-5
         )
@@ -156,7 +163,7 @@ class Trainer:
     def load(self, path: str | Path) -> None:
         state = load_checkpoint(path)
         saved = TrainConfig.from_dict(state["config"])
-        for key in ("policy", "n_components", "hidden_sizes", "num_envs"):
+        for key in ("policy", "n_components", "hidden_sizes", "num_envs", "lookahead_features"):
             if getattr(saved, key) != getattr(self.config, key):
                 raise ValueError(
                     f"checkpoint has {key}={getattr(saved, key)!r} but this run has "

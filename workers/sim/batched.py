@@ -17,7 +17,7 @@ from gymnasium.vector.utils import batch_space
 from workers.sim.core import SimCore, StepResult
 from workers.sim.env import check_actions
 from workers.sim.layouts import Layout
-from workers.sim.observation import STATE_HIGH, STATE_LOW
+from workers.sim.observation import state_bounds
 from workers.sim.reward import RewardFn
 from workers.sim.sensor import RANGE_M
 from workers.sim.start import start_from_options
@@ -39,7 +39,8 @@ class BatchedDrivingEnv(VectorEnv):
     reset by the following `step`), "same_step" (reset at once; `infos["final_obs"]`
     holds the last observation) or "disabled" (reset finished cars with `reset_mask`).
     Automatic resets use `autoreset_options` (for instance `{"random_start": True}`).
-    `sensor_range_m`: the field of view (paper: 300 m), as in `DrivingEnv`.
+    `sensor_range_m`: the field of view (paper: 300 m) and `lookahead_features` (road data
+    past it), as in `DrivingEnv`.
     """
 
     def __init__(
@@ -54,6 +55,7 @@ class BatchedDrivingEnv(VectorEnv):
         autoreset_mode: str | AutoresetMode = "next_step",
         autoreset_options: dict[str, Any] | None = None,
         sensor_range_m: float = RANGE_M,
+        lookahead_features: bool = False,
     ) -> None:
         key = autoreset_mode.value if isinstance(autoreset_mode, AutoresetMode) else autoreset_mode
         if key not in _MODES:
@@ -64,10 +66,11 @@ class BatchedDrivingEnv(VectorEnv):
         self.autoreset_mode = _MODES[key]
         self.metadata = {"autoreset_mode": self.autoreset_mode}
         self.core = SimCore(num_envs, track, layout, layout_seed, reward_fn, max_rounds, sensor,
-                            sensor_range_m)  # fmt: skip
+                            sensor_range_m, lookahead_features)  # fmt: skip
         self.track, self.layout = self.core.track, self.core.layout
         self.num_envs = num_envs
-        self.single_observation_space = gym.spaces.Box(STATE_LOW, STATE_HIGH, dtype=np.float32)
+        low, high = state_bounds(self.core.lookahead_features)
+        self.single_observation_space = gym.spaces.Box(low, high, dtype=np.float32)
         self.single_action_space = gym.spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
         self.observation_space = batch_space(self.single_observation_space, num_envs)
         self.action_space = batch_space(self.single_action_space, num_envs)

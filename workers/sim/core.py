@@ -15,11 +15,13 @@ import pymunk
 
 from workers.sim.car import CAR_LENGTH_M, CAR_WIDTH_M, DT_S, SUBSTEPS, integrate
 from workers.sim.layouts import BARRICADE_LENGTH_M, BARRICADE_WIDTH_M, Layout, get_layout
+from workers.sim.lookahead import LOOKAHEAD_SIZE, lookahead_features
 from workers.sim.observation import (
     OBS_SIZE,
     STATE_SIZE,
     observe_parallel,
     observe_serial,
+    state_size,
 )
 from workers.sim.reward import RewardFn, StepBatch
 from workers.sim.sensor import (
@@ -88,6 +90,7 @@ class SimCore:
         max_rounds: int = 2,
         sensor: str = "analytic",
         sensor_range_m: float = RANGE_M,
+        lookahead_features: bool = False,
     ) -> None:
         if num_cars < 1:
             raise ValueError(f"num_cars must be at least 1, got {num_cars}")
@@ -110,6 +113,9 @@ class SimCore:
         self.max_rounds = max_rounds
         self.sensor = sensor
         self.sensor_range_m = float(sensor_range_m)
+        # Road data past the sensor range appended to the state (workers.sim.lookahead).
+        self.lookahead_features = bool(lookahead_features)
+        self.state_size = state_size(self.lookahead_features)
         self.geometry = SensorGeometry.build(self.track, self.layout)
         self._cos_off = np.cos(RAY_OFFSETS_RAD)
         self._sin_off = np.sin(RAY_OFFSETS_RAD)
@@ -126,6 +132,7 @@ class SimCore:
         self.obs = np.zeros((n, OBS_SIZE))
         self.prev_obs = np.zeros((n, OBS_SIZE))
         self.rays = np.zeros((n, NUM_RAYS))
+        self.lookahead = np.zeros((n, LOOKAHEAD_SIZE))
         self._poses = np.zeros((n, SUBSTEPS, 3))
         self._near = np.zeros((n, SUBSTEPS), dtype=np.bool_)
         self._centers = np.ascontiguousarray(self.layout.centers.reshape(-1, 2))
@@ -258,6 +265,11 @@ class SimCore:
         )
         self.station_lap[sel], self.track_pos[sel], self.rel_heading[sel] = station, track_pos, rel
         self.obs[sel], self.rays[sel] = obs, rays
+        if self.lookahead_features:
+            self.lookahead[sel] = lookahead_features(
+                self.track, self.layout.stations_m, self.layout.track_positions_m, station,
+                self.sensor_range_m,
+            )  # fmt: skip
 
     def _observe_reference(self, mask: np.ndarray) -> None:
         """The benchmark's baseline: the same state, with one pymunk query per ray."""
@@ -284,11 +296,14 @@ class SimCore:
                 self.rays[i] = cast_rays_reference(query, self.x[i], self.y[i], self.h[i]) / RANGE_M
 
     def state(self) -> np.ndarray:
-        """(n, 310) float32: current observation, previous observation, rays."""
-        out = np.empty((self.n, STATE_SIZE), dtype=np.float32)
+        """(n, 310) float32: current observation, previous observation, rays; (n, 317) with
+        the look-ahead features after them."""
+        out = np.empty((self.n, self.state_size), dtype=np.float32)
         out[:, :OBS_SIZE] = self.obs
         out[:, OBS_SIZE : 2 * OBS_SIZE] = self.prev_obs
-        out[:, 2 * OBS_SIZE :] = self.rays
+        out[:, 2 * OBS_SIZE : STATE_SIZE] = self.rays
+        if self.lookahead_features:
+            out[:, STATE_SIZE:] = self.lookahead
         return out
 
     # --- stepping --------------------------------------------------------------------------

@@ -9,7 +9,7 @@ import numpy as np
 
 from workers.sim.core import SimCore
 from workers.sim.layouts import Layout
-from workers.sim.observation import STATE_HIGH, STATE_LOW
+from workers.sim.observation import state_bounds
 from workers.sim.reward import RewardFn
 from workers.sim.sensor import RANGE_M
 from workers.sim.start import start_from_options
@@ -71,7 +71,9 @@ class DrivingEnv(gym.Env):
     `track` ("paper" 4.7 km, "gen314" 3.14 km), `layout` ("paper17", "alternating",
     "gaussian", "clusters", "none"), `layout_seed` (generated layouts), `reward_fn`,
     `max_rounds` (2), `sensor` ("analytic"; "pymunk" is the slow reference),
-    `sensor_range_m` (the field of view of the rays and obstacle features, paper: 300 m).
+    `sensor_range_m` (the field of view of the rays and obstacle features, paper: 300 m),
+    `lookahead_features` (False; True appends 7 values of road data past the sensor range,
+    the state is then `Box(317,)`: see `workers.sim.lookahead`).
 
     `info`: s (cumulative station, m), station_in_lap, lap, rounds_completed, D (m),
     V (km/h), x, y, heading (world, rad), rel_heading, steering, torque, steps,
@@ -89,12 +91,14 @@ class DrivingEnv(gym.Env):
         max_rounds: int = 2,
         sensor: str = "analytic",
         sensor_range_m: float = RANGE_M,
+        lookahead_features: bool = False,
     ) -> None:
         self.core = SimCore(1, track, layout, layout_seed, reward_fn, max_rounds, sensor,
-                            sensor_range_m)  # fmt: skip
+                            sensor_range_m, lookahead_features)  # fmt: skip
         self.track = self.core.track
         self.layout = self.core.layout
-        self.observation_space = gym.spaces.Box(STATE_LOW, STATE_HIGH, dtype=np.float32)
+        low, high = state_bounds(self.core.lookahead_features)
+        self.observation_space = gym.spaces.Box(low, high, dtype=np.float32)
         self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
         self._ended = True
 

@@ -15,6 +15,9 @@ Observation order and scaling follow the paper's Table I:
 
 Rays (indices 22-309) are distances over 300 m in [0, 1], ray k at 1.25°·k counter-clockwise
 from straight ahead; all read -1 while the car is off the road.
+
+With the look-ahead option, 7 more values follow (indices 310-316, `workers.sim.lookahead`):
+the curvature at five stations past the sensor range and the next barricade beyond it.
 """
 
 from __future__ import annotations
@@ -23,6 +26,7 @@ import numba as nb
 import numpy as np
 
 from workers.sim.car import MAX_SPEED_KMH
+from workers.sim.lookahead import LOOKAHEAD_HIGH, LOOKAHEAD_LOW, LOOKAHEAD_SIZE
 from workers.sim.sensor import NUM_RAYS, cast_rays
 from workers.sim.track import HALF_ROAD_M, LANE_WIDTH_M, project_point
 
@@ -46,6 +50,18 @@ OBS_LOW = np.array([-1, -1, 0, -1, -1, -1, -1 / 3, 0, 0, 0, 0], dtype=np.float32
 OBS_HIGH = np.array([1, 1, 1, 1, 1, 1 / 3, 1, 1, 1, 1, 1], dtype=np.float32)
 STATE_LOW = np.concatenate([OBS_LOW, OBS_LOW, -np.ones(NUM_RAYS, np.float32)])
 STATE_HIGH = np.concatenate([OBS_HIGH, OBS_HIGH, np.ones(NUM_RAYS, np.float32)])
+
+
+def state_size(lookahead_features: bool = False) -> int:
+    """Values in the state: 310, or 317 with the look-ahead features."""
+    return STATE_SIZE + (LOOKAHEAD_SIZE if lookahead_features else 0)
+
+
+def state_bounds(lookahead_features: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    """(low, high) of every state value, for the observation space."""
+    if not lookahead_features:
+        return STATE_LOW, STATE_HIGH
+    return np.concatenate([STATE_LOW, LOOKAHEAD_LOW]), np.concatenate([STATE_HIGH, LOOKAHEAD_HIGH])
 
 
 @nb.njit(cache=True)

@@ -21,7 +21,7 @@ from gymnasium.vector.utils import batch_space
 from workers.sim.batched import _MODES, _pick, reset_ids
 from workers.sim.core import SimCore, StartState, StepResult
 from workers.sim.env import check_actions
-from workers.sim.observation import STATE_HIGH, STATE_LOW, STATE_SIZE, observe_serial
+from workers.sim.observation import observe_serial, state_bounds, state_size
 from workers.sim.reward import RewardFn
 from workers.sim.sensor import RANGE_M
 from workers.sim.start import start_from_options
@@ -51,7 +51,8 @@ class PooledDrivingEnv(VectorEnv):
     or an array of shape (num_envs,)), otherwise it is drawn from that car's own generator
     with probabilities `weights` (default uniform), so a seeded reset is reproducible.
     `reward_fns[r]` is road r's reward (None: reward 0). The other reset options, the
-    `reset_mask`, the autoreset modes and `sensor_range_m` are those of `BatchedDrivingEnv`.
+    `reset_mask`, the autoreset modes, `sensor_range_m` and `lookahead_features` are those of
+    `BatchedDrivingEnv`.
 
     `infos["road"]` gives each car's pool index; `roads[infos["road"][i]]` its road.
     """
@@ -67,6 +68,7 @@ class PooledDrivingEnv(VectorEnv):
         autoreset_mode: str | AutoresetMode = "next_step",
         autoreset_options: dict[str, Any] | None = None,
         sensor_range_m: float = RANGE_M,
+        lookahead_features: bool = False,
     ) -> None:
         if not roads:
             raise ValueError("the road pool is empty: give at least one road")
@@ -91,9 +93,11 @@ class PooledDrivingEnv(VectorEnv):
         self.max_rounds = max_rounds
         self.sensor = sensor
         self.sensor_range_m = sensor_range_m
+        self.lookahead_features = bool(lookahead_features)
         self._cores: list[SimCore | None] = [None] * n_roads
         self.core_of(0)  # fail early on a bad road or sensor name
-        self.single_observation_space = gym.spaces.Box(STATE_LOW, STATE_HIGH, dtype=np.float32)
+        low, high = state_bounds(self.lookahead_features)
+        self.single_observation_space = gym.spaces.Box(low, high, dtype=np.float32)
         self.single_action_space = gym.spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
         self.observation_space = batch_space(self.single_observation_space, num_envs)
         self.action_space = batch_space(self.single_action_space, num_envs)
@@ -109,7 +113,7 @@ class PooledDrivingEnv(VectorEnv):
             road = self.roads[r]
             core = SimCore(self.num_envs, road.track, road.layout, road.layout_seed,
                            self.reward_fns[r], self.max_rounds, self.sensor,
-                           self.sensor_range_m)  # fmt: skip
+                           self.sensor_range_m, self.lookahead_features)  # fmt: skip
             # A road's core steps only the few cars on that road: starting the threaded
             # kernel costs more than it saves there (README "Training for generalization").
             core._observe = observe_serial
@@ -153,7 +157,7 @@ class PooledDrivingEnv(VectorEnv):
         self._needs_reset[ids] = False
 
     def state(self) -> np.ndarray:
-        out = np.empty((self.num_envs, STATE_SIZE), dtype=np.float32)
+        out = np.empty((self.num_envs, state_size(self.lookahead_features)), dtype=np.float32)
         for r in np.unique(self.road):
             sel = self.road == r
             out[sel] = self.core_of(int(r)).state()[sel]

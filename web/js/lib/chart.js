@@ -4,13 +4,20 @@
 // a redraw of the chart's width, not of every point; zooming in re-decimates the visible
 // range, so detail comes back at every zoom level.
 //
+// A live point whose values fit the scales on screen is drawn as a new segment on top of the
+// chart (no axes, no other points redrawn); the x scale grows with headroom
+// (LIVE_HEADROOM_SHARE), so only a few live points need a full redraw. A full redraw follows within
+// SETTLE_MS of the last segment drawn that way, so the legend and cursor reach the newest
+// point and the tail is exactly what a redraw would draw.
+//
 //   import { createChart, alignSeries } from "/js/lib/chart.js";
 //   const c = createChart(box, { title: "charts/episodic_return", xLabel: "step",
 //     series: [{ label: "run 3" }], smoothing: 0.6, log: false, sync: "run-3" });
 //   c.setData(steps, [values]);              // x ascending; one array per series (null: gap)
 //   c.append(step, [value]);                 // a live point; drawn on the next frame
 //   c.setSmoothing(0.9); c.setLog(true); c.resetZoom(); c.destroy();
-//   `decimate: false` draws every point (only the benchmark's comparison uses it).
+//   `decimate: false` draws every point, `incremental: false` redraws the whole chart for each
+//   live frame (only the benchmark's comparison uses them).
 //   Bands: series [{label:"upper", band:true}, {label:"lower", band:true}, {label:"mean"}],
 //     bands: [{ upper: 0, lower: 1, fill: "rgba(...)" }]   (indices into `series`)
 //   Drag across a chart zooms along x; a double-click zooms out. Charts created with the same
@@ -22,6 +29,10 @@ import { Decimator } from "/js/lib/decimate.js";
 export const PALETTE = ["#1f77b4", "#d62728", "#2ca02c", "#ff7f0e", "#9467bd", "#8c564b", "#e377c2", "#17becf", "#7f7f7f", "#bcbd22"];
 
 const groups = new Map();  // sync key -> Set of charts (for the x zoom)
+// When a live point passes the x scale's end, the scale grows past it by this share of its
+// span (5 %: 1 full redraw per 500 live points on a 10,000-point series).
+const LIVE_HEADROOM_SHARE = 0.05;
+const SETTLE_MS = 1000;  // a full redraw at most this long after segments drawn on top
 
 /** Many (x, y) series on one ascending x: [x, [y1, y2, ...]] with null where a series has none. */
 export function alignSeries(list) {
@@ -47,7 +58,7 @@ function emaInto(out, raw, weight, state) {
 export function createChart(container, opts = {}) {
   const {
     title = "", xLabel = "", yLabel = "", height = 240, legend = true, sync = null,
-    series = [], bands = [], points = false, decimate = true,
+    series = [], bands = [], points = false, decimate = true, incremental = true,
   } = opts;
   let smoothing = opts.smoothing ?? 0;
   let log = Boolean(opts.log);
@@ -62,6 +73,16 @@ export function createChart(container, opts = {}) {
   const view = new Decimator();  // what uPlot draws: `shown`, decimated
   let viewStale = true;          // the view must be rebuilt (new data, smoothing, size, zoom)
   let viewRange = null;          // [min, max] of x the view was built for while zoomed
+  let liveXMax = null;           // the x scale's end while live points grow it (null: data's end)
+  let drawnLength = 0;           // every-point mode: points already drawn
+  let changedFrom = 0;           // first point of data() that is not on the canvas yet
+  let settleTimer = 0;
+  const counts = { full: 0, segments: 0 };  // redraws of each kind (tests and the benchmark)
+  const strokes = series.map((sr, i) => sr.color ?? (sr.band ? "rgba(31,119,180,0.6)" : PALETTE[i % PALETTE.length]));
+  // Segments on top are drawn only where a redraw would draw plain lines: no fill under a
+  // series, no band, no points, no dashes.
+  const segmentsDrawable = incremental && bands.length === 0 && !points &&
+    series.every((sr) => !sr.fill && !sr.dash && !sr.points && !sr.band);
 
   const box = document.createElement("div");
   box.className = "chart";
@@ -90,7 +111,12 @@ export function createChart(container, opts = {}) {
   }
 
   function data() {
-    if (!decimate) return [x, ...shown];  // every point (the benchmark's comparison)
+    if (!decimate) {  // every point (the benchmark's comparison)
+      changedFrom = viewStale ? 0 : Math.min(drawnLength, x.length);
+      drawnLength = x.length;
+      viewStale = false;
+      return [x, ...shown];
+    }
     if (zoomed && plot && plot.scales.x.min != null) {
       const { min, max } = plot.scales.x;
       if (viewStale || !viewRange || viewRange[0] !== min || viewRange[1] !== max) {
@@ -106,6 +132,7 @@ export function createChart(container, opts = {}) {
     } else {
       view.extend(x, shown, plotWidthPx());
     }
+    changedFrom = view.rebuilt ? 0 : view.changedFrom;
     viewStale = false;
     return [view.x, ...view.ys];
   }
@@ -114,7 +141,7 @@ export function createChart(container, opts = {}) {
     const width = Math.max(240, container.clientWidth || 600);
     const s = [{ label: xLabel || "x" }, ...series.map((sr, i) => ({
       label: sr.label ?? `series ${i + 1}`,
-      stroke: sr.color ?? (sr.band ? "rgba(31,119,180,0.6)" : PALETTE[i % PALETTE.length]),
+      stroke: strokes[i],
       width: sr.width ?? (sr.band ? 1 : 1.5),
       dash: sr.dash,
       fill: sr.fill,
@@ -160,23 +187,122 @@ export function createChart(container, opts = {}) {
     cancelAnimationFrame(frame);
     frame = 0;
     if (zoomed) {
+      clearTimeout(settleTimer);
+      settleTimer = 0;
       // Keep the user's x range; setData(…, false) alone does not draw.
       plot.setData(data(), false);
       plot.redraw();
-    } else {
-      plot.batch(() => plot.setData(data(), true));
+      counts.full += 1;
+      return;
     }
+    const d = data();
+    if (liveXMax !== null && segmentsDrawable && changedFrom > 0 && fitsScales(d, changedFrom)) {
+      plot.setData(d, false);  // uPlot holds the new data; only the new segments are drawn
+      drawSegments(d, changedFrom);
+      counts.segments += 1;
+      if (!settleTimer) settleTimer = setTimeout(settle, SETTLE_MS);
+      return;
+    }
+    redrawAll(d);
+  }
+
+  function settle() {
+    settleTimer = 0;
+    if (zoomed) flush();  // keeps the user's x range (and redraws it whole)
+    else redrawAll();
+  }
+
+  /** Redraws everything; after live points, the x scale ends past the newest one. */
+  function redrawAll(d = null) {
+    clearTimeout(settleTimer);
+    settleTimer = 0;
+    if (!plot) return;
+    if (!d) {
+      viewStale = true;
+      d = data();
+    }
+    const xs = d[0];
+    const n = xs.length;
+    if (liveXMax !== null && n > 1 && xs[n - 1] > liveXMax) {
+      liveXMax = xs[n - 1] + LIVE_HEADROOM_SHARE * (xs[n - 1] - xs[0]);
+    }
+    plot.batch(() => {
+      plot.setData(d, true);
+      if (liveXMax !== null && n > 1) plot.setScale("x", { min: xs[0], max: liveXMax });
+    });
+    counts.full += 1;
+  }
+
+  /** Whether the points from `from` on lie inside the scales drawn now (else: a full redraw). */
+  function fitsScales(d, from) {
+    const xs = d[0];
+    const sx = plot.scales.x;
+    if (sx.min == null || xs[xs.length - 1] > sx.max || xs[from] < sx.min) return false;
+    const { min, max } = plot.scales.y;
+    if (min == null || max == null) return false;
+    for (let i = 1; i < d.length; i++) {
+      if (!plot.series[i].show) continue;
+      const ys = d[i];
+      for (let k = from; k < ys.length; k++) {
+        const v = ys[k];
+        if (v !== null && v !== undefined && (v < min || v > max || !Number.isFinite(v))) return false;
+      }
+    }
+    return true;
+  }
+
+  /** Strokes each series from its last drawn point through the new ones, as uPlot would
+   *  (pixel-rounded coordinates, its half-pixel offset, round joins, clipped to the plot). */
+  function drawSegments(d, from) {
+    const u = plot;
+    const ctx = u.ctx;
+    const { left, top, width, height } = u.bbox;
+    ctx.save();
+    ctx.beginPath();
+    ctx.rect(left, top, width, height);
+    ctx.clip();
+    ctx.lineJoin = "round";
+    ctx.lineCap = "butt";
+    ctx.setLineDash([]);
+    const xs = d[0];
+    for (let i = 1; i < d.length; i++) {
+      const s = u.series[i];
+      if (!s.show) continue;
+      const ys = d[i];
+      let k = from - 1;  // the segment starts at the last drawn point (gaps are spanned)
+      while (k >= 0 && (ys[k] === null || ys[k] === undefined)) k--;
+      if (k < 0) k = from;
+      const lineWidth = Math.round(s.width * uPlot.pxRatio * 1000) / 1000;
+      const offset = (lineWidth % 2) / 2;
+      ctx.beginPath();
+      let started = false;
+      for (let j = k; j < ys.length; j++) {
+        const v = ys[j];
+        if (v === null || v === undefined) continue;
+        const px = Math.round(u.valToPos(xs[j], "x", true)) + offset;
+        const py = Math.round(u.valToPos(v, "y", true)) + offset;
+        if (started) ctx.lineTo(px, py);
+        else { ctx.moveTo(px, py); started = true; }
+      }
+      ctx.strokeStyle = strokes[i - 1];
+      ctx.lineWidth = lineWidth;
+      ctx.stroke();
+    }
+    ctx.restore();
   }
 
   const api = {
     get uplot() { return plot; },
     get length() { return x.length; },
+    /** Redraws so far: { full, segments } (segments: live frames drawn on top). */
+    get redraws() { return { ...counts }; },
     element: box,
     setData(xs, ys) {
       x = Array.from(xs);
       raw = series.map((_, i) => Array.from(ys[i] || []));
       recompute();
       viewStale = true;
+      liveXMax = null;  // a whole new series: the x scale fits it exactly
       flush();
     },
     /** One live point (`values`: one number or null per series); drawn on the next frame. */
@@ -186,6 +312,7 @@ export function createChart(container, opts = {}) {
         raw[i].push(values[i] ?? null);
         if (smoothed(i)) emaInto(shown[i], raw[i], smoothing, states[i]);
       }
+      if (liveXMax === null) liveXMax = x.length > 1 ? x[x.length - 2] : xv;  // live from here on
       if (!frame) frame = requestAnimationFrame(flush);
     },
     /** Draw now (the benchmark's way to time a redraw). */
@@ -214,6 +341,7 @@ export function createChart(container, opts = {}) {
     },
     destroy() {
       cancelAnimationFrame(frame);
+      clearTimeout(settleTimer);
       observer.disconnect();
       groups.get(sync)?.delete(api);
       plot.destroy();

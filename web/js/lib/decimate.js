@@ -6,6 +6,8 @@
 //   d.rebuild(x, ys, 0, x.length, widthPx);   // ys: one array per series (null: a gap)
 //   x.push(...); ys[i].push(...); d.extend(x, ys, widthPx);   // live points: only the tail
 //   d.x, d.ys                                 // what to hand to uPlot
+//   d.changedFrom                             // first output index the last call changed
+//                                             // (0 after a rebuild: everything)
 //
 // Raw samples are grouped into buckets of `size` consecutive indices (size = samples per
 // pixel). A bucket of one sample is drawn as it is; a bucket of several is drawn as two
@@ -22,6 +24,8 @@ export class Decimator {
     this.to = 0;        // raw index after the last sample taken
     this.open = true;   // the range runs to the end of the data (live points extend it)
     this.tail = 0;      // output points of the last bucket (1 or 2)
+    this.changedFrom = 0;  // output points before this index are as the last call left them
+    this.rebuilt = true;   // the last call regrouped everything (a chart must redraw it all)
   }
 
   /** Decimates raw indices [from, to) for a chart `widthPx` wide. */
@@ -38,13 +42,18 @@ export class Decimator {
     this.ys = ys.map(() => []);
     this.tail = 0;
     this._take(x, ys, to);
+    this.changedFrom = 0;
+    this.rebuilt = true;
   }
 
   /** Takes the raw samples appended since the last call (an open range only). */
   extend(x, ys, widthPx) {
+    this.changedFrom = this.x.length;
+    this.rebuilt = false;
     if (!this.open || x.length <= this.to) return;
-    // Twice as many buckets as pixels: regroup, so the drawing cost stays bounded.
-    if ((x.length - this.from) / this.size > 4 * Math.max(1, widthPx)) {
+    // Twice as many buckets as pixels: regroup, so the drawing cost stays bounded (a regroup
+    // halves the buckets, so it comes once per doubling of the data).
+    if ((x.length - this.from) / this.size > 2 * Math.max(1, widthPx)) {
       this.rebuild(x, ys, this.from, x.length, widthPx);
       return;
     }
@@ -67,6 +76,7 @@ export class Decimator {
     if (start < this.to && this.tail) {
       this.x.length -= this.tail;
       for (const out of this.ys) out.length -= this.tail;
+      this.changedFrom = Math.min(this.changedFrom, this.x.length);
     } else {
       start = this.to;
     }

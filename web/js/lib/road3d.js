@@ -5,7 +5,10 @@
 //   const view = createRoad3D(canvas, geometry, { camera: "chase" });
 //   view.setPose({ x, y, heading_rad, speed_kmh });
 //   view.setTimeline(samples);  view.showAt(t_s);
-//   view.render(); view.resize(); view.dispose();
+//   view.render(); view.resize(); view.setMaxPixels(n); view.dispose();
+// Options: camera ("chase" | "top"), maxPixels (drawn pixels at most), maxPixelRatio,
+// flatUnlit (draw the flat ground, road and lines unlit, in the colour the lights give them:
+// the same picture at a fraction of the per-pixel cost in software WebGL), antialias.
 // `geometry` is the JSON of GET /api/tracks/{name}/geometry (metres, world x/y, heading
 // counter-clockwise from +x), or the same shape cut to a stretch (then the lines are open).
 // The world is z-up: the simulator's plane is z = 0.
@@ -106,10 +109,48 @@ function roadSurface(left, right, closed, z, from = 0, to = Infinity) {
   return g;
 }
 
-function barricade(polygon, material) {
+function barricadeGeometry(polygon) {
   const shape = new THREE.Shape(polygon.map(([x, y]) => new THREE.Vector2(x, y)));
-  const g = new THREE.ExtrudeGeometry(shape, { depth: BARRICADE_HEIGHT_M, bevelEnabled: false });
-  return new THREE.Mesh(g, material);
+  return new THREE.ExtrudeGeometry(shape, { depth: BARRICADE_HEIGHT_M, bevelEnabled: false });
+}
+
+// Indexed geometries (position only), each with one colour, as one geometry with vertex colours.
+function mergeColoured(parts) {
+  const pos = [];
+  const col = [];
+  const idx = [];
+  for (const [g, color] of parts) {
+    const base = pos.length / 3;
+    const p = g.getAttribute("position");
+    for (let i = 0; i < p.count; i++) {
+      pos.push(p.getX(i), p.getY(i), p.getZ(i));
+      col.push(color.r, color.g, color.b);
+    }
+    if (g.index) for (let i = 0; i < g.index.count; i++) idx.push(base + g.index.getX(i));
+    g.dispose();
+  }
+  const out = new THREE.BufferGeometry();
+  out.setAttribute("position", new THREE.Float32BufferAttribute(pos, 3));
+  out.setAttribute("color", new THREE.Float32BufferAttribute(col, 3));
+  out.setIndex(idx);
+  return out;
+}
+
+// Geometries with positions and normals, as one non-indexed geometry.
+function mergePlain(geometries) {
+  const pos = [];
+  const nrm = [];
+  for (const g0 of geometries) {
+    const g = g0.index ? g0.toNonIndexed() : g0;
+    pos.push(...g.getAttribute("position").array);
+    nrm.push(...g.getAttribute("normal").array);
+    if (g !== g0) g.dispose();
+    g0.dispose();
+  }
+  const out = new THREE.BufferGeometry();
+  out.setAttribute("position", new THREE.Float32BufferAttribute(pos, 3));
+  out.setAttribute("normal", new THREE.Float32BufferAttribute(nrm, 3));
+  return out;
 }
 
 function makeCar() {
@@ -126,6 +167,19 @@ function makeCar() {
   cabin.position.set(-CAR_LENGTH_M * 0.08, 0, CAR_HEIGHT_M * 0.55 + 0.15 + CAR_HEIGHT_M * 0.2);
   car.add(body, cabin);
   return car;
+}
+
+// The colour MeshLambertMaterial gives a face whose normal is +z under these lights (three.js:
+// diffuse / pi times the irradiance, in linear colour): a flat, level surface is one colour, so
+// an unlit material of that colour draws the same pixels without per-pixel lighting.
+function litFlatColor(hex, hemi, sun) {
+  const up = new THREE.Vector3(0, 0, 1);
+  const hemiDir = hemi.position.clone().normalize();
+  const irradiance = hemi.groundColor.clone().lerp(hemi.color, 0.5 * up.dot(hemiDir) + 0.5);
+  irradiance.multiplyScalar(hemi.intensity);
+  const sunDir = sun.position.clone().sub(sun.target.position).normalize();
+  irradiance.add(sun.color.clone().multiplyScalar(sun.intensity * Math.max(0, up.dot(sunDir))));
+  return new THREE.Color(hex).multiply(irradiance).multiplyScalar(1 / Math.PI);
 }
 
 function wrapAngle(a) {
@@ -171,10 +225,15 @@ export function createRoad3D(canvas, geometry, options = {}) {
   scene.fog = new THREE.Fog(COLORS.sky, 250, 900);
   const camera = new THREE.PerspectiveCamera(62, 1, 0.3, 900);
   camera.up.set(0, 0, 1);
-  scene.add(new THREE.HemisphereLight(0xffffff, 0x556644, 2.2));
+  const hemi = new THREE.HemisphereLight(0xffffff, 0x556644, 2.2);
+  scene.add(hemi);
   const sun = new THREE.DirectionalLight(0xffffff, 1.6);
   sun.position.set(-300, -200, 500);
   scene.add(sun);
+  // Flat surfaces: lit (Lambert) or unlit in their lit colour (the lines are unlit either way).
+  const flatMaterial = (hex, side = THREE.FrontSide) => (options.flatUnlit
+    ? new THREE.MeshBasicMaterial({ color: litFlatColor(hex, hemi, sun), side })
+    : new THREE.MeshLambertMaterial({ color: hex, side }));
 
   const center = geometry.centerline;
   const closed = isClosed(center, geometry.step_m);
@@ -190,21 +249,11 @@ export function createRoad3D(canvas, geometry, options = {}) {
   }
   const ground = new THREE.Mesh(
     new THREE.PlaneGeometry(maxX - minX + 2 * GROUND_MARGIN_M, maxY - minY + 2 * GROUND_MARGIN_M),
-    new THREE.MeshLambertMaterial({ color: COLORS.ground }),
+    flatMaterial(COLORS.ground),
   );
   ground.position.set((minX + maxX) / 2, (minY + maxY) / 2, -0.05);
   scene.add(ground);
 
-  const roadMat = new THREE.MeshLambertMaterial({ color: COLORS.road, side: THREE.DoubleSide });
-  // The road in pieces of CHUNK_SEGMENTS, so that three.js culls what the camera cannot see.
-  const chunked = (make, material) => {
-    for (let from = 0; from < center.length; from += CHUNK_SEGMENTS) {
-      const g = make(from, from + CHUNK_SEGMENTS);
-      if (g.index && g.index.count) scene.add(new THREE.Mesh(g, material));
-    }
-  };
-  chunked((a, b) => roadSurface(geometry.left_edge, geometry.right_edge, closed, 0, a, b), roadMat);
-  const lineMat = new THREE.MeshBasicMaterial({ color: COLORS.line, side: THREE.DoubleSide });
   // Edge lines sit just inside the edges; the normals point left of travel.
   const inset = (pts, sign) => {
     const nrm = normals(pts, closed);
@@ -215,15 +264,42 @@ export function createRoad3D(canvas, geometry, options = {}) {
   };
   const leftLine = inset(geometry.left_edge, -1);
   const rightLine = inset(geometry.right_edge, 1);
-  chunked((a, b) => ribbon(leftLine, EDGE_LINE_HALF_M, closed, 0.02, undefined, a, b), lineMat);
-  chunked((a, b) => ribbon(rightLine, EDGE_LINE_HALF_M, closed, 0.02, undefined, a, b), lineMat);
   const stepM = geometry.step_m || 2.0;
   const dashSamples = Math.max(1, Math.round(DASH_M / stepM));
   const dashed = (i) => Math.floor(i / dashSamples) % 2 === 0;
   const divider = geometry.lane_divider || center;
-  chunked((a, b) => ribbon(divider, DIVIDER_HALF_M, closed, 0.02, dashed, a, b), lineMat);
+  const lineColor = new THREE.Color(COLORS.line);
+  // The road surface and its three lines, each a function of the segment range [a, b).
+  const pieces = [
+    [(a, b) => roadSurface(geometry.left_edge, geometry.right_edge, closed, 0, a, b), COLORS.road],
+    [(a, b) => ribbon(leftLine, EDGE_LINE_HALF_M, closed, 0.02, undefined, a, b), null],
+    [(a, b) => ribbon(rightLine, EDGE_LINE_HALF_M, closed, 0.02, undefined, a, b), null],
+    [(a, b) => ribbon(divider, DIVIDER_HALF_M, closed, 0.02, dashed, a, b), null],
+  ];
+  // The road in pieces of CHUNK_SEGMENTS, so that three.js culls what the camera cannot see.
+  if (options.flatUnlit) {
+    // One mesh per piece of road, coloured per vertex: a quarter of the draw calls.
+    const roadColor = litFlatColor(COLORS.road, hemi, sun);
+    const mat = new THREE.MeshBasicMaterial({ vertexColors: true, side: THREE.DoubleSide });
+    for (let from = 0; from < center.length; from += CHUNK_SEGMENTS) {
+      const parts = pieces.map(([make, hex]) => [make(from, from + CHUNK_SEGMENTS), hex === null ? lineColor : roadColor]);
+      const g = mergeColoured(parts);
+      if (g.index.count) scene.add(new THREE.Mesh(g, mat));
+    }
+  } else {
+    const roadMat = flatMaterial(COLORS.road, THREE.DoubleSide);
+    const lineMat = new THREE.MeshBasicMaterial({ color: COLORS.line, side: THREE.DoubleSide });
+    for (const [make, hex] of pieces) {
+      for (let from = 0; from < center.length; from += CHUNK_SEGMENTS) {
+        const g = make(from, from + CHUNK_SEGMENTS);
+        if (g.index && g.index.count) scene.add(new THREE.Mesh(g, hex === null ? lineMat : roadMat));
+      }
+    }
+  }
+  // Every barricade in one mesh: one draw call however many there are.
   const barricadeMat = new THREE.MeshLambertMaterial({ color: COLORS.barricade });
-  for (const o of geometry.obstacles || []) scene.add(barricade(o.polygon, barricadeMat));
+  const obstacles = geometry.obstacles || [];
+  if (obstacles.length) scene.add(new THREE.Mesh(mergePlain(obstacles.map((o) => barricadeGeometry(o.polygon))), barricadeMat));
 
   const car = makeCar();
   scene.add(car);
@@ -235,6 +311,7 @@ export function createRoad3D(canvas, geometry, options = {}) {
     speed_kmh: 0,
   };
   let timeline = [];
+  let maxPixels = options.maxPixels ?? null;
 
   function placeCamera() {
     const c = Math.cos(pose.heading_rad);
@@ -250,6 +327,8 @@ export function createRoad3D(canvas, geometry, options = {}) {
 
   const view = {
     canvas,
+    scene,
+    renderer,
     setPose(p) {
       pose = { ...pose, ...p };
       car.position.set(pose.x, pose.y, 0);
@@ -274,13 +353,22 @@ export function createRoad3D(canvas, geometry, options = {}) {
     render() {
       renderer.render(scene, camera);
     },
+    /** A new cap on the drawn pixels (the drive page lowers it while frames are slow). */
+    setMaxPixels(n) {
+      maxPixels = n;
+      view.resize();
+    },
+    get drawnPixels() {
+      const size = renderer.getDrawingBufferSize(new THREE.Vector2());
+      return size.x * size.y;
+    },
     resize() {
       const w = Math.max(1, canvas.clientWidth);
       const h = Math.max(1, canvas.clientHeight);
       // Software WebGL costs per pixel: a cap on the drawn pixels keeps the frame rate up,
       // and the browser scales the picture to the canvas.
       const ratio = Math.min(window.devicePixelRatio || 1, options.maxPixelRatio ?? 2);
-      const cap = options.maxPixels ? Math.sqrt(options.maxPixels / (w * h)) : Infinity;
+      const cap = maxPixels ? Math.sqrt(maxPixels / (w * h)) : Infinity;
       renderer.setPixelRatio(Math.min(ratio, cap));
       renderer.setSize(w, h, false);
       camera.aspect = w / h;

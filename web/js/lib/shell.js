@@ -21,8 +21,7 @@ export const NAV = [
   ["demos", "/demos", "Demos"],
   ["drive", "/drive", "Drive"],
   ["studies", "/studies", "Studies"],
-  // `drivelab reproduce` reports: a server-rendered list (backend/routes/reports.py).
-  ["reports", "/reports/", "Reports"],
+  ["reports", "/reports", "Reports"],
 ];
 
 /** The signed-in session ({csrf, expires_at}); without one, go to the sign-in page. */
