@@ -21,6 +21,10 @@ from tests.runner.helpers import wait_for
 REPO = Path(__file__).resolve().parents[2]
 
 
+def _default_sigint() -> None:
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 class Serve:
     def __init__(self, home: Path, *args: str) -> None:
         self.home = home
@@ -36,6 +40,9 @@ class Serve:
             stderr=subprocess.STDOUT,
             text=True,
             start_new_session=True,  # its own process group, like a terminal's foreground job
+            # A terminal's job takes Ctrl-C even where these tests run in the background (a
+            # shell's `&` leaves SIGINT ignored, and that is inherited through exec).
+            preexec_fn=_default_sigint,
         )
         self.url = f"http://127.0.0.1:{self.port}"
 
