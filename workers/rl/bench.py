@@ -19,7 +19,10 @@ N seeds one after the other (out/seed-K/ each) and adds `mean` and `range` over 
 2-core machine side by side is not faster (one core per training).
 
 Presets: `paper` and `paper-bf16` train with the paper's reward, `drivelab` (the default)
-with the drivelab reward and a KL limit.
+with the drivelab reward and a KL limit, `two-stage` with the paper's reward until a
+validation drive completes its rounds without a collision (at the latest after
+`--switch-by` minutes) and then with the drivelab reward, Adam 1e-4 and a KL limit of 0.02
+(`stage_switch` in bench.json says when and why).
 """
 
 from __future__ import annotations
@@ -43,9 +46,18 @@ PRESETS: dict[str, dict[str, Any]] = {
     # target_kl). fp32: bf16 autocast is slower on CPUs without native bf16 (`drivelab bench
     # update`; README, Learning).
     "drivelab": {"target_kl": 0.02},
+    # The paper's learner and reward until a validation drive completes its rounds without a
+    # collision (or --switch-by minutes), then the drivelab reward with the fine-tune's
+    # settings (workers/rl/stages.py; README, Learning).
+    "two-stage": {},
 }
-# The reward preset (workers.rewards.config) each bench preset trains with.
-REWARD_PRESETS = {"paper": "paper", "paper-bf16": "paper", "drivelab": "drivelab"}
+# The reward preset (workers.rewards.config) each bench preset trains with (first stage).
+REWARD_PRESETS = {"paper": "paper", "paper-bf16": "paper", "drivelab": "drivelab",
+                  "two-stage": "paper"}  # fmt: skip
+# The second stage of a preset, if it has one: the reward preset and the step settings.
+SECOND_STAGES: dict[str, tuple[str, dict[str, Any]]] = {
+    "two-stage": ("drivelab", {"learning_rate": 1e-4, "target_kl": 0.02}),
+}
 VALIDATION_SEED = 1000  # validation drives sample with this seed; the final test uses 0
 
 
@@ -69,6 +81,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--reward", choices=("deterministic", "stochastic"), default="stochastic")
     ap.add_argument("--eval-every", type=float, default=10.0, help="minutes between evaluations")
     ap.add_argument("--eval-rounds", type=int, default=2)
+    ap.add_argument("--switch-by", type=float, default=15.0,
+                    help="two-stage: minutes of training after which the second stage "
+                         "starts even if no validation drive passed")  # fmt: skip
     ap.add_argument("--rounds", type=int, default=7, help="rounds of the final evaluation")
     ap.add_argument(
         "--no-scorecard", action="store_true", help="skip the scorecard (references: minutes once)"
@@ -126,6 +141,7 @@ def run_seed(args: argparse.Namespace, seed: int, out: Path, command: str) -> di
     from workers.rl.config import TrainConfig, parse_sets
     from workers.rl.metrics import read_metrics
     from workers.rl.plots import learning_curve_png
+    from workers.rl.stages import Stage, StageSwitch
 
     values: dict[str, Any] = {
         **PRESETS[args.preset],
@@ -146,6 +162,10 @@ def run_seed(args: argparse.Namespace, seed: int, out: Path, command: str) -> di
     eval_env = evaluation_env(config.track, config.layout, config.layout_seed, args.eval_rounds,
                               config.sensor_range_m, config.lookahead_features)  # fmt: skip
     returns: list[float] = []
+    switch = None
+    if args.preset in SECOND_STAGES:
+        reward_preset, changes = SECOND_STAGES[args.preset]
+        switch = StageSwitch(Stage(reward_preset, changes), by_minutes=args.switch_by)
 
     def evaluate_point(trainer: Any) -> dict[str, Any]:
         res = evaluate_policy(trainer.policy, eval_env, band, args.eval_rounds, "deterministic",
@@ -166,6 +186,9 @@ def run_seed(args: argparse.Namespace, seed: int, out: Path, command: str) -> di
                               seed=VALIDATION_SEED, fit_gp=False)  # fmt: skip
         trainer.policy.train()
         point["validation"] = {k: v for k, v in val.summary().items() if k != "end_reasons"}
+        point["stage"] = trainer.stage
+        if switch is not None:  # the next stage starts once the learner drives
+            switch.offer(trainer, val.collisions == 0 and val.rounds_completed >= args.eval_rounds)
         point["checkpoint"] = str(trainer.save(out / "checkpoints" / f"eval-{index:02d}.pt"))
         with (out / "curve.jsonl").open("a") as f:
             f.write(json.dumps(point) + "\n")
@@ -179,7 +202,8 @@ def run_seed(args: argparse.Namespace, seed: int, out: Path, command: str) -> di
 
     evaluations = EvalCallback(evaluate_point, every_minutes=args.eval_every)
     evaluations.run_now(trainer)  # the untrained (or resumed) policy: the curve's first point
-    trainer.run(callbacks=[FunctionCallback(on_update=on_update), evaluations,
+    stages = [switch] if switch is not None else []
+    trainer.run(callbacks=[FunctionCallback(on_update=on_update), *stages, evaluations,
                            TimeBudget(args.minutes)])  # fmt: skip
     points = evaluations.points
     if points[-1]["env_steps"] != trainer.global_step:
@@ -188,7 +212,9 @@ def run_seed(args: argparse.Namespace, seed: int, out: Path, command: str) -> di
 
     learning_curve_png(points, out / "learning_curve.png",
                        title=f"PPO-MDN, {args.reward} reward, preset {args.preset}",
-                       metrics_rows=read_metrics(out / "metrics.jsonl"))  # fmt: skip
+                       metrics_rows=read_metrics(out / "metrics.jsonl"),
+                       marks={"second stage": switch.switched["minutes"]}
+                       if switch is not None and switch.switched else None)  # fmt: skip
     final: dict[str, Any] = {}
     results: dict[str, Any] = {}
     env = evaluation_env(config.track, config.layout, config.layout_seed, args.rounds,
@@ -235,7 +261,8 @@ def run_seed(args: argparse.Namespace, seed: int, out: Path, command: str) -> di
         report_rows = None
     report = {**result, "final": final, "curve": points, "agent": str(agent),
               "best_agent": str(best_agent), "best_point": best, "meta": meta,
-              "scorecard": report_rows}  # fmt: skip
+              "scorecard": report_rows,
+              "stage_switch": switch.switched if switch is not None else None}  # fmt: skip
     (out / "bench.json").write_text(json.dumps(report, indent=2))
     return {"seed": seed, "driver": f"agent seed {seed} (deterministic)", "kind": "agent",
             **result}  # fmt: skip

@@ -13,9 +13,11 @@ def learning_curve_png(
     path: str | Path,
     title: str = "",
     metrics_rows: list[dict[str, Any]] | None = None,
+    marks: dict[str, float] | None = None,
 ) -> Path:
     """Training return and episode length per update (from metrics.jsonl) and the periodic
-    evaluations (rounds, collisions, fraction inside the expert's band) against minutes."""
+    evaluations (rounds, collisions, fraction inside the expert's band) against minutes;
+    `marks` draws a labelled vertical line at each given minute (e.g. a stage switch)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -52,6 +54,10 @@ def learning_curve_png(
     for ax in axes:
         ax.set_xlabel("training wall-clock (min)")
         ax.grid(alpha=0.3)
+        for label, minute in (marks or {}).items():
+            ax.axvline(minute, color="0.4", ls="--", lw=1)
+            ax.annotate(label, (minute, 1.0), xycoords=("data", "axes fraction"), fontsize=8,
+                        rotation=90, va="top", ha="right", color="0.3")  # fmt: skip
     fig.suptitle(f"{title} ({steps:,} env steps)")
     fig.tight_layout()
     path = Path(path)

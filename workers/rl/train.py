@@ -93,6 +93,7 @@ class Trainer:
         self.update = 0
         self.episodes = 0
         self.elapsed_s = 0.0
+        self.stage = 0  # stages applied so far (workers.rl.stages); the config holds their values
         self.tracker = EpisodeTracker(self.num_envs)
         self.metrics = MetricsWriter(self.out_dir / METRICS_FILE)
         self.obs: np.ndarray | None = None
@@ -147,6 +148,7 @@ class Trainer:
             "update": self.update,
             "episodes": self.episodes,
             "elapsed_s": self.elapsed_s,
+            "stage": self.stage,
             "human_band": self.human_band,
             "meta": self.meta,
         }
@@ -177,6 +179,7 @@ class Trainer:
         self.update = int(state["update"])
         self.episodes = int(state["episodes"])
         self.elapsed_s = float(state["elapsed_s"])
+        self.stage = int(state.get("stage", 0))
         self.human_band = state.get("human_band") or self.human_band
         self.meta = {**state.get("meta", {}), **self.meta}
         self.obs = None  # the next run() resets all cars, as the original run did
@@ -247,6 +250,7 @@ class Trainer:
             "charts/next_batch_size": self.batch.batch_size,
             "charts/max_episode_length": self.batch.max_length,
             "charts/learning_rate": lr,
+            "charts/stage": self.stage,
             "charts/action_clip_fraction": rollout.clipped_fraction,
             "charts/SPS": rollout.num_transitions / max(t2 - t0, 1e-9),
             "charts/rollout_s": t1 - t0,

@@ -1,0 +1,70 @@
+"""A second training stage changes the reward and the step settings of a running training."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from tests.rl.conftest import make_toy_trainer, small_config
+from workers.errors import UserError
+from workers.rewards import RewardConfig
+from workers.rl.callbacks import FunctionCallback
+from workers.rl.config import TrainConfig
+from workers.rl.stages import Stage, StageSwitch
+
+SECOND = Stage("drivelab", {"learning_rate": 1e-4, "target_kl": 0.02})
+
+
+def paper_config(**kw: Any) -> TrainConfig:
+    return small_config(reward=RewardConfig.from_preset("paper"), **kw)
+
+
+def test_the_deadline_switches_reward_step_size_and_kl_limit(tmp_path: Path) -> None:
+    trainer = make_toy_trainer(paper_config(), tmp_path)
+    rows: list[dict] = []
+    switch = StageSwitch(SECOND, by_minutes=0.0)
+    trainer.run(until_step=320, callbacks=[FunctionCallback(on_update=lambda t, r: rows.append(r)),
+                                           switch])  # fmt: skip
+    first, later = rows[0], rows[-1]
+    # The first update ran in stage 0 (the switch comes after it), the later ones in stage 1.
+    assert first["charts/stage"] == 0 and "rewards/cap_excess_torque" not in first
+    assert first["charts/learning_rate"] == pytest.approx(3e-4)
+    assert later["charts/stage"] == 1 and "rewards/cap_excess_torque" in later
+    assert later["charts/learning_rate"] == pytest.approx(1e-4)
+    assert trainer.hp.target_kl == 0.02 and trainer.config.reward.preset() == "drivelab"
+    assert switch.switched is not None and switch.switched["reason"].startswith("deadline")
+    assert switch.switched["env_steps"] == first["global_step"]
+
+
+def test_offer_switches_once_and_only_when_ready(tmp_path: Path) -> None:
+    trainer = make_toy_trainer(paper_config(), tmp_path)
+    switch = StageSwitch(SECOND, by_minutes=60.0)
+    assert not switch.offer(trainer, ready=False) and trainer.stage == 0
+    assert switch.offer(trainer, ready=True) and trainer.stage == 1
+    assert not switch.offer(trainer, ready=True) and trainer.stage == 1
+    assert trainer.config.learning_rate == 1e-4
+    assert "validation" in switch.switched["reason"]  # type: ignore[index]
+
+
+def test_a_run_resumed_after_the_switch_trains_in_the_second_stage(tmp_path: Path) -> None:
+    trainer = make_toy_trainer(paper_config(), tmp_path / "a")
+    StageSwitch(SECOND, by_minutes=60.0).offer(trainer, ready=True)
+    trainer.run(until_step=128)
+    ckpt = trainer.save()
+
+    resumed = make_toy_trainer(paper_config(), tmp_path / "b")
+    resumed.load(ckpt)
+    switch = StageSwitch(SECOND, by_minutes=60.0)
+    resumed.run(until_step=256, callbacks=[switch])
+    assert resumed.stage == 1 and resumed.config.reward.preset() == "drivelab"
+    assert resumed.hp.target_kl == 0.02
+    assert switch.switched is not None and switch.switched["reason"].startswith("resumed")
+
+
+def test_a_stage_refuses_what_it_may_not_change() -> None:
+    with pytest.raises(UserError, match="cannot change"):
+        Stage(None, {"num_envs": 8})
+    with pytest.raises(UserError, match="unknown reward preset"):
+        Stage("nonsense")
