@@ -66,3 +66,35 @@ def test_cap_term_enters_the_reward_with_its_weight() -> None:
     assert terms["cap_excess_torque"][0] == pytest.approx(-20.0 * excess)
     assert total[0] == pytest.approx(paper_total[0] - 20.0 * excess)
     assert paper_total[0] == pytest.approx(80.0)  # 90 - |90 - 100|
+
+
+def test_shaped_preset_adds_the_speed_shaping_term() -> None:
+    cfg = RewardConfig.from_preset("shaped", "stochastic")
+    assert cfg.weights == {**preset_weights("drivelab"), "speed_error_decrease": 20.0}
+    assert cfg.preset() == "shaped"
+
+
+def test_speed_shaping_pays_the_step_that_closes_the_gap_and_telescopes() -> None:
+    """Human speed 90 km/h; a car going 100 → 96 → 93 → 95 is paid 20 × (4, 3, -2) after its
+    first step, nothing on the first step of an episode, and the sum over the episode is the
+    change of the error from its first step to its last (potential-based: no speed pays)."""
+    ref = ReferencePaths(1.0, np.zeros((1, 100)), np.full((1, 100), 90.0), 100.0)
+    reward = DrivingReward(ref, RewardConfig(weights={"speed_error_decrease": 20.0}))
+    reward.reset(np.array([0]), np.random.default_rng(0))
+
+    def step(speed: float) -> float:
+        class Batch:
+            station_m = station_in_lap_m = np.array([10.0])
+            track_position_m = np.array([0.0])
+            speed_kmh = np.array([speed])
+            steering = prev_steering = np.array([0.0])
+            torque = prev_torque = np.array([0.3])
+            terminated = np.array([False])
+
+        return float(reward(Batch())[1]["speed_error_decrease"][0])
+
+    paid = [step(v) for v in (100.0, 96.0, 93.0, 95.0)]
+    np.testing.assert_allclose(paid, [0.0, 80.0, 60.0, -40.0])
+    assert sum(paid) == pytest.approx(20.0 * (abs(90 - 100) - abs(90 - 95)))
+    reward.reset(np.array([0]), np.random.default_rng(0))  # a new episode: no previous step
+    assert step(80.0) == 0.0

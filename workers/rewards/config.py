@@ -6,6 +6,10 @@ Presets (`RewardConfig.from_preset`):
   (weight 20 per unit of scaled torque), the torque that the 100 km/h cap absorbs. Without
   it the learner sees the same next state for every torque from ≈ 0.31 to 1 at the cap, and
   the shipped paper-preset agent rode the cap (README, learning section).
+- `shaped`: `drivelab` plus `speed_error_decrease` (weight 20 per km/h), potential-based
+  shaping that tells the learner in the same step whether its torque brought the car closer
+  to the human speed (README, learning section: with the cap term alone the agent still
+  settles at the cap, holding just the torque that keeps it there).
 """
 
 from __future__ import annotations
@@ -25,8 +29,10 @@ PAPER_C3_TORQUE = 10.0
 PAPER_TERMINATION_REWARD = -100.0
 # Per unit of scaled torque beyond the torque that holds the cap: the scale of c1 (per m).
 CAP_EXCESS_WEIGHT_PER_TORQUE = 20.0
-PresetName = Literal["paper", "drivelab"]
-PRESETS: tuple[str, ...] = ("drivelab", "paper")
+# Per km/h by which a step brings the speed closer to the human's: the scale of c1 (per m).
+SPEED_SHAPING_WEIGHT_PER_KMH = 20.0
+PresetName = Literal["paper", "drivelab", "shaped"]
+PRESETS: tuple[str, ...] = ("drivelab", "paper", "shaped")
 DEFAULT_PRESET: PresetName = "drivelab"
 
 
@@ -43,12 +49,18 @@ def _drivelab_weights() -> dict[str, float]:
     return {**_paper_weights(), "cap_excess_torque": CAP_EXCESS_WEIGHT_PER_TORQUE}
 
 
+def _shaped_weights() -> dict[str, float]:
+    return {**_drivelab_weights(), "speed_error_decrease": SPEED_SHAPING_WEIGHT_PER_KMH}
+
+
 def preset_weights(name: str) -> dict[str, float]:
     """The term weights of a preset (see the module doc)."""
     if name == "paper":
         return _paper_weights()
     if name == "drivelab":
         return _drivelab_weights()
+    if name == "shaped":
+        return _shaped_weights()
     raise UserError(f"unknown reward preset {name!r}; choose one of {', '.join(PRESETS)}")
 
 

@@ -34,6 +34,7 @@ class DrivingReward:
                 "pass HumanReference.paths('deterministic')"
             )
         self._path_ids = np.zeros(0, dtype=np.int64)
+        self._prev_error = np.zeros(0)  # |V_h - V_a| of each car's previous step, NaN: none
 
     @property
     def path_ids(self) -> np.ndarray:
@@ -45,12 +46,16 @@ class DrivingReward:
             grown = np.zeros(n, dtype=np.int64)
             grown[: self._path_ids.size] = self._path_ids
             self._path_ids = grown
+            prev = np.full(n, np.nan)
+            prev[: self._prev_error.size] = self._prev_error
+            self._prev_error = prev
 
     def reset(self, env_ids: np.ndarray, rng: np.random.Generator) -> None:
         ids = np.atleast_1d(np.asarray(env_ids, dtype=np.int64))
         if ids.size == 0:
             return
         self._ensure_size(int(ids.max()) + 1)
+        self._prev_error[ids] = np.nan  # a new episode has no previous step
         if self.config.mode == "stochastic":
             self._path_ids[ids] = rng.integers(0, self.reference.n_paths, size=ids.size)
         else:
@@ -70,7 +75,9 @@ class DrivingReward:
             prev_torque=np.asarray(batch.prev_torque, dtype=np.float64),
             ref_speed_kmh=v_h,
             ref_track_position_m=d_h,
+            prev_speed_error_kmh=self._prev_error[:n].copy(),
         )
+        self._prev_error[:n] = np.abs(v_h - inputs.speed_kmh)
         terminated = np.asarray(batch.terminated, dtype=bool)
         keep = ~terminated if self.config.termination_replaces else np.ones(n, dtype=bool)
         terms: dict[str, np.ndarray] = {}

@@ -31,6 +31,8 @@ class TermInputs:
     prev_torque: np.ndarray
     ref_speed_kmh: np.ndarray  # V_h at the agent's station (GP mean or this episode's sample)
     ref_track_position_m: np.ndarray  # D_h at the agent's station
+    # |V_h - V_a| of the car's previous step in this episode (NaN on an episode's first step)
+    prev_speed_error_kmh: np.ndarray | None = None
 
 
 def speed_match(x: TermInputs) -> np.ndarray:
@@ -72,10 +74,28 @@ def cap_excess_torque(x: TermInputs) -> np.ndarray:
     return -np.where(at_cap, excess, 0.0)
 
 
+def speed_error_decrease(x: TermInputs) -> np.ndarray:
+    """|e_t-1| - |e_t| with e = V_h - V_a (km/h): how much closer to the human speed this
+    step brought the car; 0 on an episode's first step.
+
+    Potential-based shaping (Ng, Harada & Russell 1999) with Φ = -|V_h - V_a| and γ = 1: over
+    an episode it sums to |e_0| - |e_T|, so it cannot pay for a speed, only for getting closer
+    to the human's. What it changes is when the learner hears about the torque: the speed
+    term rewards a torque only through the speed it makes over the next seconds, a signal
+    that the noise of the other terms drowns (the agent settles at the cap, README), while
+    this term answers in the same step.
+    """
+    err = np.abs(x.ref_speed_kmh - x.speed_kmh)
+    if x.prev_speed_error_kmh is None:
+        return np.zeros_like(err)
+    return np.where(np.isnan(x.prev_speed_error_kmh), 0.0, x.prev_speed_error_kmh - err)
+
+
 TERMS: dict[str, Callable[[TermInputs], np.ndarray]] = {
     "speed_match": speed_match,
     "track_position_match": track_position_match,
     "steering_smoothness": steering_smoothness,
     "torque_smoothness": torque_smoothness,
     "cap_excess_torque": cap_excess_torque,
+    "speed_error_decrease": speed_error_decrease,
 }

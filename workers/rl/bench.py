@@ -22,7 +22,8 @@ Presets: `paper` and `paper-bf16` train with the paper's reward, `drivelab` (the
 with the drivelab reward and a KL limit, `two-stage` with the paper's reward until a
 validation drive completes its rounds without a collision (at the latest after
 `--switch-by` minutes) and then with the drivelab reward, Adam 1e-4 and a KL limit of 0.02
-(`stage_switch` in bench.json says when and why).
+(`stage_switch` in bench.json says when and why); `two-stage-shaped` the same with the
+speed-shaping term in the second stage (reward preset `shaped`).
 """
 
 from __future__ import annotations
@@ -50,13 +51,16 @@ PRESETS: dict[str, dict[str, Any]] = {
     # collision (or --switch-by minutes), then the drivelab reward with the fine-tune's
     # settings (workers/rl/stages.py; README, Learning).
     "two-stage": {},
+    # The same, with the speed-shaping term in the second stage (reward preset `shaped`).
+    "two-stage-shaped": {},
 }
 # The reward preset (workers.rewards.config) each bench preset trains with (first stage).
 REWARD_PRESETS = {"paper": "paper", "paper-bf16": "paper", "drivelab": "drivelab",
-                  "two-stage": "paper"}  # fmt: skip
+                  "two-stage": "paper", "two-stage-shaped": "paper"}  # fmt: skip
 # The second stage of a preset, if it has one: the reward preset and the step settings.
 SECOND_STAGES: dict[str, tuple[str, dict[str, Any]]] = {
     "two-stage": ("drivelab", {"learning_rate": 1e-4, "target_kl": 0.02}),
+    "two-stage-shaped": ("shaped", {"learning_rate": 1e-4, "target_kl": 0.02}),
 }
 VALIDATION_SEED = 1000  # validation drives sample with this seed; the final test uses 0
 
