@@ -103,8 +103,9 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         dependencies=[Depends(require_admin)],
         responses=errors.responses(401, 403),
     )
-    # The public voting page and its API: no token, its own cookie (backend/routes/vote.py).
-    app.include_router(vote_routes.router)
+    # The public voting page and its API: no token, its own cookie; mounted at /vote ahead
+    # of every route above, so voters do not pay for matching them (backend/routes/vote.py).
+    vote_routes.install(app)
     app.include_router(
         report_routes.router,
         dependencies=[Depends(require_admin)],

@@ -17,6 +17,7 @@ from sqlalchemy import func, select
 from backend.deps import SessionDep, TxDep
 from backend.errors import responses
 from backend.exceptions import Invalid
+from backend.schemas import MAX_ID
 from backend.studies import crud
 from backend.studies.clips import BuildError, build_clips
 from db.models import Drive, Driver, Evaluation, Layout, Track
@@ -32,8 +33,12 @@ class StudyIn(BaseModel):
 
     name: str = Field(min_length=1, max_length=128)
     mode: Literal["single", "pair"] = "single"
-    human_drive_ids: list[Annotated[int, Field(ge=1)]] = Field(min_length=1, max_length=1000)
-    evaluation_ids: list[Annotated[int, Field(ge=1)]] = Field(min_length=1, max_length=20)
+    human_drive_ids: list[Annotated[int, Field(ge=1, le=MAX_ID)]] = Field(
+        min_length=1, max_length=1000
+    )
+    evaluation_ids: list[Annotated[int, Field(ge=1, le=MAX_ID)]] = Field(
+        min_length=1, max_length=20
+    )
     clip_length_s: float = Field(20.0, ge=5.0, le=60.0, description="seconds per clip")
     n_clips: int = Field(20, ge=2, le=400, description="clips (single mode) or pairs (pair mode)")
     stretches_m: list[Annotated[float, Field(ge=0)]] | None = Field(

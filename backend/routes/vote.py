@@ -5,24 +5,39 @@ Nothing here shares a route, a cookie or an answer shape with the admin side, an
 here tells a human clip from an agent one: clips are served by random public id, with the
 same headers, the same kind of ETag and the same size for every clip of a study, and
 every error is the same for both.
+
+Mounted under `/vote` ahead of every other route (`install`): FastAPI tries routes in
+order, and behind the admin routers each voting request first failed some 60 of their
+routes, 0.7-1.2 ms of CPU a request (measured in-process; README, "Turing test", "Load").
+The mount costs the other routes one prefix test. The hot routes (`next`, a clip, the
+study, a vote) are coroutines that read, and write a vote, on the event loop when the store
+is a local SQLite file: a hop to a worker thread and back cost about 0.4 ms of CPU, more
+than the reads and the write themselves, and under load it was most of a vote's time. A
+vote that finds the write lock taken (the other API process is writing) waits for it in a
+worker thread; on PostgreSQL (network round trips) all of it runs in a worker thread.
 """
 
 from __future__ import annotations
 
 import json
 import time
+from collections.abc import Callable
 from typing import Annotated, Any
 
-from fastapi import APIRouter, Path, Request
+from fastapi import APIRouter, FastAPI, Path, Request
 from fastapi.responses import Response
 from pydantic import BaseModel, ConfigDict, Field
+from starlette.concurrency import run_in_threadpool
+from starlette.routing import Mount
 
 from backend import errors
 from backend.exceptions import DomainError, Invalid
 from backend.static import WEB_DIR
 from backend.studies.limits import VoteLimits
-from backend.studies.voting import StudyRow, VoteStore
+from backend.studies.voting import StudyRow, VoteStore, WriteBusy
 
+PREFIX = "/vote"
+# Paths below are under PREFIX: `install` mounts the router there.
 router = APIRouter(include_in_schema=False)
 
 VOTER_COOKIE = "drivelab_voter"
@@ -51,6 +66,11 @@ class VoteIn(BaseModel):
     answer: str = Field(min_length=1, max_length=16)
     # The voter's own pace (seconds the item was on screen), for the export.
     response_s: float | None = Field(None, ge=0, le=86_400)
+
+
+def install(app: FastAPI) -> None:
+    """Mount the voting side at PREFIX, first among the app's routes (see the module doc)."""
+    app.router.routes.insert(0, Mount(PREFIX, app=router, name="vote"))
 
 
 def limits(request: Request) -> VoteLimits:
@@ -96,6 +116,14 @@ def store(request: Request) -> VoteStore:
     return state.vote_store
 
 
+async def _read(votes: VoteStore, answer: Callable[..., Response], *args: Any) -> Response:
+    """`answer(*args)` on the event loop where the reads are local SQLite reads (tens of µs),
+    else (PostgreSQL: network round trips) in a worker thread."""
+    if votes.reads_are_local:
+        return answer(*args)
+    return await run_in_threadpool(answer, *args)
+
+
 class NoVoter(DomainError):
     status = 403
     type = "forbidden"
@@ -121,24 +149,28 @@ def _info(votes: VoteStore, study: StudyRow, voter_id: int | None) -> dict[str, 
     }
 
 
-@router.get("/vote/{slug}")
+@router.get("/{slug}")
 def vote_page(slug: Slug) -> Response:
     """The page is the same file for every study; it reads its study from the path."""
     body = (WEB_DIR / "vote.html").read_bytes()
     return Response(body, media_type="text/html", headers=JSON_HEADERS)
 
 
-@router.get("/vote/{slug}/api/study")
-def study_info(request: Request, slug: Slug) -> Response:
+@router.get("/{slug}/api/study")
+async def study_info(request: Request, slug: Slug) -> Response:
     votes = store(request)
+    return await _read(votes, _study_info, votes, slug, request.cookies.get(VOTER_COOKIE))
+
+
+def _study_info(votes: VoteStore, slug: str, cookie: str | None) -> Response:
     try:
         study = votes.study(slug)
-        return _json(_info(votes, study, votes.voter(study, request.cookies.get(VOTER_COOKIE))))
+        return _json(_info(votes, study, votes.voter(study, cookie)))
     except DomainError as exc:
         return _error(exc)
 
 
-@router.post("/vote/{slug}/api/start")
+@router.post("/{slug}/api/start")
 def start(request: Request, slug: Slug, body: StartIn) -> Response:
     """Make this browser a voter of the study (once): sets the voter cookie."""
     votes = store(request)
@@ -160,7 +192,7 @@ def start(request: Request, slug: Slug, body: StartIn) -> Response:
         VOTER_COOKIE,
         token,
         max_age=VOTER_COOKIE_MAX_AGE_S,
-        path=f"/vote/{slug}",
+        path=f"{PREFIX}/{slug}",
         httponly=True,
         samesite="lax",
         secure=request.url.scheme == "https",
@@ -168,13 +200,17 @@ def start(request: Request, slug: Slug, body: StartIn) -> Response:
     return response
 
 
-@router.get("/vote/{slug}/api/next")
-def next_item(request: Request, slug: Slug) -> Response:
+@router.get("/{slug}/api/next")
+async def next_item(request: Request, slug: Slug) -> Response:
     """The voter's next item in their own random order: its id and its clips' ids."""
     votes = store(request)
+    return await _read(votes, _next_item, votes, slug, request.cookies.get(VOTER_COOKIE))
+
+
+def _next_item(votes: VoteStore, slug: str, cookie: str | None) -> Response:
     try:
         study = votes.study(slug)
-        voter_id = votes.voter(study, request.cookies.get(VOTER_COOKIE))
+        voter_id = votes.voter(study, cookie)
         if voter_id is None:
             raise NoVoter()
         answer = votes.next_item(study, voter_id)
@@ -184,39 +220,80 @@ def next_item(request: Request, slug: Slug) -> Response:
     return _json(answer)
 
 
-@router.get("/vote/{slug}/api/clips/{clip}")
-def clip(request: Request, slug: Slug, clip: PublicId) -> Response:
+@router.get("/{slug}/api/clips/{clip}")
+async def clip(request: Request, slug: Slug, clip: PublicId) -> Response:
     votes = store(request)
+    return await _read(votes, _clip, votes, slug, clip, request.headers.get("if-none-match"))
+
+
+def _clip(votes: VoteStore, slug: str, clip: str, if_none_match: str | None) -> Response:
+    """The clip's stored bytes as they are (kept in memory after the first read), with the
+    same headers for every clip of every truth; only the ETag's value differs."""
     try:
         payload, etag = votes.clip(votes.study(slug), clip)
     except DomainError as exc:
         return _error(exc)
     tag = f'"{etag}"'
     headers = {**CLIP_HEADERS, "ETag": tag}
-    if request.headers.get("if-none-match") == tag:
+    if if_none_match == tag:
         return Response(status_code=304, headers=headers)
     return Response(payload, media_type="application/json", headers=headers)
 
 
-@router.post("/vote/{slug}/api/votes")
-def vote(request: Request, slug: Slug, body: VoteIn) -> Response:
+@router.post("/{slug}/api/votes")
+async def vote(request: Request, slug: Slug, body: VoteIn) -> Response:
     """One vote; a repeat of the same item by the same voter is answered but counted once.
 
-    The answer comes after the commit: an acknowledged vote is in the database.
+    The answer comes after the commit: an acknowledged vote is in the database. On an
+    SQLite file the checks and the write run on the event loop while nobody else holds the
+    write lock (the write is a few tens of µs; the hop to a worker thread and back was most
+    of a vote's time, p99 21 ms of 26 under load, README "Turing test", "Load"); a vote that
+    finds the lock taken waits for it in a worker thread.
     """
     votes = store(request)
+    if not votes.reads_are_local:
+        return await run_in_threadpool(_vote, request, votes, slug, body)
+    checked = _vote_checks(request, votes, slug)
+    if isinstance(checked, Response):
+        return checked
+    try:
+        return _stored(votes, checked, body, wait=False)
+    except WriteBusy:
+        return await run_in_threadpool(_stored, votes, checked, body)
+
+
+def _vote(request: Request, votes: VoteStore, slug: str, body: VoteIn) -> Response:
+    checked = _vote_checks(request, votes, slug)
+    if isinstance(checked, Response):
+        return checked
+    return _stored(votes, checked, body)
+
+
+def _vote_checks(request: Request, votes: VoteStore, slug: str) -> tuple[StudyRow, int] | Response:
+    """The study, the voter and the rate limits (a token taken once per vote): the study
+    and voter id, or the answer that refuses the vote."""
     now = time.monotonic()
     try:
         study = votes.study(slug)
         voter_id = votes.voter(study, request.cookies.get(VOTER_COOKIE))
         if voter_id is None:
             raise NoVoter()
-        lim = limits(request)
-        ok, retry = lim.votes_per_voter.allow(f"v{voter_id}", now)
-        if ok:
-            ok, retry = lim.votes_per_address.allow(f"{study.id}:{_address(request)}", now)
-        if not ok:
-            return _too_many(retry)
-        return _json(votes.vote(study, voter_id, body.item, body.answer, body.response_s))
+    except DomainError as exc:
+        return _error(exc)
+    lim = limits(request)
+    ok, retry = lim.votes_per_voter.allow(f"v{voter_id}", now)
+    if ok:
+        ok, retry = lim.votes_per_address.allow(f"{study.id}:{_address(request)}", now)
+    if not ok:
+        return _too_many(retry)
+    return study, voter_id
+
+
+def _stored(
+    votes: VoteStore, checked: tuple[StudyRow, int], body: VoteIn, wait: bool = True
+) -> Response:
+    study, voter_id = checked
+    try:
+        return _json(votes.vote(study, voter_id, body.item, body.answer, body.response_s, wait))
     except DomainError as exc:
         return _error(exc)

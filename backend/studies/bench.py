@@ -21,6 +21,7 @@ from __future__ import annotations
 import argparse
 import asyncio
 import base64
+import gc
 import hashlib
 import importlib.util
 import json
@@ -42,6 +43,8 @@ START_TIMEOUT_S = 120.0
 REAL_CLIP_BYTES = 52_224  # a 20 s clip of the paper track (payload_bytes of a built study)
 # A voter asks one thing at a time (next, its clip, the vote): one keep-alive connection.
 VOTER_CONNECTIONS = 1
+# gc's third threshold during the run: never reached, so no full collection.
+NO_FULL_COLLECTION = 1_000_000_000
 
 
 def free_port() -> int:
@@ -265,8 +268,21 @@ async def run_voters(base: str, voters: int, seconds: float, think_s: float) -> 
                     kind = type(exc).__name__
                     error_kinds[kind] = error_kinds.get(kind, 0) + 1
 
+    # This process measures the latencies, so its own pauses count in them: a full
+    # collection stopped every voter for 90-240 ms, two to three times a minute (measured
+    # with gc.callbacks, README "Turing test", "Load"), with the start-up's objects frozen
+    # too. For the run (at most --seconds 600) only the young generations are collected:
+    # they free what a request leaves behind.
+    gc.collect()
+    gc.freeze()
+    thresholds = gc.get_threshold()
+    gc.set_threshold(thresholds[0], thresholds[1], NO_FULL_COLLECTION)
     started = time.monotonic()
-    await asyncio.gather(*(one_voter() for _ in range(voters)))
+    try:
+        await asyncio.gather(*(one_voter() for _ in range(voters)))
+    finally:
+        gc.set_threshold(*thresholds)
+        gc.unfreeze()
     wall = time.monotonic() - started
     ms = {k: [x * 1000 for x in v] for k, v in lat.items()}
     return {

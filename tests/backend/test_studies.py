@@ -120,6 +120,13 @@ def test_bad_inputs_are_422_naming_the_field_and_write_nothing(served) -> None:
         headers=AUTH,
     )
     assert r.status_code == 422 and r.json()["detail"][0]["loc"] == ["body", "human_drive_ids"]
+    # An id beyond SQLite's 64-bit integers (found by the fuzz test: it was a 500).
+    r = c.post(
+        "/api/studies",
+        json={"name": "x", "human_drive_ids": [2**63], "evaluation_ids": [ev]},
+        headers=AUTH,
+    )
+    assert r.status_code == 422 and r.json()["detail"][0]["loc"][:2] == ["body", "human_drive_ids"]
     assert c.get("/api/studies", headers=AUTH).json()["total"] == before
 
 

@@ -31,23 +31,25 @@ VOTES_PER_THREAD = 2
 
 
 class _CountingWriter:
-    """Stands in for `Database.write_engine`: counts threads inside `begin()`, from the call
-    (where SQLite's lock is contended) to the end of the transaction."""
+    """Wraps `VoteStore._transaction`: counts threads inside a write transaction, from
+    BEGIN IMMEDIATE (where SQLite's lock is contended) to its commit."""
 
-    def __init__(self, engine: Any) -> None:
-        self.engine = engine
+    def __init__(self, transaction: Any) -> None:
+        self.transaction = transaction
         self.inside = 0
         self.most = 0
+        self.calls = 0
         self.lock = threading.Lock()
 
     @contextmanager
-    def begin(self) -> Iterator[Any]:
+    def __call__(self, wait: bool = True) -> Iterator[Any]:
         with self.lock:
             self.inside += 1
+            self.calls += 1
             self.most = max(self.most, self.inside)
         try:
-            with self.engine.begin() as conn:
-                yield conn
+            with self.transaction(wait) as one:
+                yield one
         finally:
             with self.lock:
                 self.inside -= 1
@@ -62,8 +64,8 @@ def test_concurrent_votes_are_all_stored_one_sqlite_writer_per_process(tmp_path:
         study = store.study(slug)
         voters = [store.new_voter(study, "127.0.0.1")[0] for _ in range(THREADS)]
         public_of = {i.id: i.public_id for i in store.items(study).values()}
-        counting = _CountingWriter(db.write_engine)
-        db.write_engine = counting  # type: ignore[assignment]
+        counting = _CountingWriter(store._transaction)
+        store._transaction = counting  # type: ignore[method-assign]
         start = threading.Barrier(THREADS)
         answers: list[bool] = []
         failures: list[BaseException] = []
@@ -88,7 +90,7 @@ def test_concurrent_votes_are_all_stored_one_sqlite_writer_per_process(tmp_path:
             stored = c.execute(text("SELECT count(*) FROM study_votes")).scalar()
         assert stored == THREADS * VOTES_PER_THREAD
         # 32 threads released at once, and never two of them at SQLite's write lock.
-        assert counting.most == 1
+        assert counting.calls == THREADS * VOTES_PER_THREAD and counting.most == 1
     finally:
         db.dispose()
 

@@ -115,13 +115,16 @@ def test_cli_resume_continues_the_step_count(trained: Path, tmp_path: Path) -> N
 
 
 def test_evaluate_pretrained_reproduces_its_benchmark() -> None:
-    """The shipped agent, driven as the benchmark drove it at the end (deterministic, from
-    the start line), gives the numbers recorded beside it in bench.json."""
+    """The shipped agent, driven as the benchmark drove it at its last evaluation point (the
+    final policy, deterministic, 2 rounds from the start line), gives the numbers recorded
+    beside it in bench.json. (The final 7-round test is the same code with 7 rounds; 2 keep
+    this test short.)"""
     from workers.cli.evaluate import PRETRAINED
     from workers.pipeline.evaluation import evaluate_checkpoint
 
-    recorded = json.loads((PRETRAINED.parent / "bench.json").read_text())["final"]
-    det = recorded["deterministic"]
+    bench = json.loads((PRETRAINED.parent / "bench.json").read_text())
+    det = bench["curve"][-1]
+    assert det["env_steps"] == bench["env_steps"]  # the last point is the shipped policy
     rounds = int(det["rounds_completed"])
     res = evaluate_checkpoint(PRETRAINED, rounds, "deterministic", fit_gp=False).result
     assert res.rounds_completed == rounds and res.collisions == det["collisions"]

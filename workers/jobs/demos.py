@@ -26,7 +26,9 @@ def run(params: DemosParams, ctx: Any) -> dict[str, Any]:
     profiles = get_profiles(params.participants)
     # Names carry the job's prefix so two demo sets never mix in one driver.
     profiles = tuple(replace(p, name=f"{params.prefix}-{p.name}") for p in profiles)
-    ctx.log(f"{len(profiles)} participants x {params.rounds} rounds on {params.track}")
+    sight = "the whole layout" if params.lookahead_m is None else f"{params.lookahead_m:g} m"
+    ctx.log(f"{len(profiles)} participants x {params.rounds} rounds on {params.track}, "
+            f"knowing {sight} ahead")  # fmt: skip
     drives = synthesize(
         profiles,
         track=params.track,
@@ -35,6 +37,7 @@ def run(params: DemosParams, ctx: Any) -> dict[str, Any]:
         practice_rounds=params.practice_rounds,
         rounds=params.rounds,
         seed=params.seed,
+        lookahead_m=params.lookahead_m,
         progress=lambda f, m: (ctx.progress(0.95 * f, m), ctx.check_stop()),
     )
     choice = select_expert(drives)
@@ -48,6 +51,7 @@ def run(params: DemosParams, ctx: Any) -> dict[str, Any]:
             "drives": len(ids),
             "drive_ids": [ids[0], ids[-1]],
             "expert": choice.driver,
+            "lookahead_m": params.lookahead_m,
             "selection": _selection_summary(choice),
         }
         ctx.succeed_in(s, result)

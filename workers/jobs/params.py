@@ -71,6 +71,25 @@ class DemosParams(PlaceParams):
     practice_rounds: int = Field(SESSION_PRACTICE_ROUNDS, ge=0, le=5)
     seed: int = Field(0, ge=0, le=2**31 - 1)
     prefix: str = Field("synthetic", min_length=1, max_length=40, pattern=r"^[A-Za-z0-9_.-]+$")
+    lookahead_m: float | None = Field(
+        None,
+        allow_inf_nan=False,
+        description="how far ahead (m) the participants know the road and its barricades "
+        "(workers.human.plan; at least MIN_LOOKAHEAD_M, 20 m); null: the whole layout",
+    )
+
+    @field_validator("lookahead_m")
+    @classmethod
+    def _lookahead(cls, v: float | None) -> float | None:
+        # The bound lives with the planner (imported here lazily: it loads numba).
+        from workers.human.plan import MIN_LOOKAHEAD_M
+
+        if v is not None and v < MIN_LOOKAHEAD_M:
+            raise ValueError(
+                f"lookahead_m must be at least {MIN_LOOKAHEAD_M:.0f} m (a shorter sight "
+                f"leaves no room to change lanes), or null for the whole layout; got {v}"
+            )
+        return v
 
 
 class ImportParams(JobParams):

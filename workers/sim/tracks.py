@@ -1,10 +1,16 @@
-"""The named tracks. Add a track by adding one entry to `_TRACK_PIECES`."""
+"""The named tracks. Add a track by adding one entry to `_TRACK_PIECES`.
+
+Besides the hand-drawn `paper` and `gen314`, `proc-0` ... `proc-9` are procedurally
+generated from their seeds (`workers.sim.procedural`: proc-0..7 for training pools,
+proc-8..9 held out for evaluation); they are drawn when first asked for, not at import.
+"""
 
 from __future__ import annotations
 
 from functools import cache
 
 from workers.errors import UserError
+from workers.sim.procedural import PROCEDURAL_TRACKS, generate, procedural_seed
 from workers.sim.track import Arc, Piece, Straight, Track
 
 _TRACK_PIECES: dict[str, tuple[str, list[Piece]]] = {
@@ -47,12 +53,14 @@ _TRACK_PIECES: dict[str, tuple[str, list[Piece]]] = {
     ),
 }
 
-TRACKS: tuple[str, ...] = tuple(_TRACK_PIECES)
+TRACKS: tuple[str, ...] = (*_TRACK_PIECES, *PROCEDURAL_TRACKS)
 
 
 @cache
 def get_track(name: str) -> Track:
     """The named track; an unknown name raises ValueError listing the valid ones."""
+    if name in PROCEDURAL_TRACKS:
+        return generate(procedural_seed(name), name)
     if name not in _TRACK_PIECES:
         raise UserError(f"unknown track {name!r}; choose one of: {', '.join(TRACKS)}")
     description, pieces = _TRACK_PIECES[name]
