@@ -3,10 +3,13 @@ where claimers race each other (SQLite serialises them with its write lock)."""
 
 from __future__ import annotations
 
+import pytest
+
 from db import claim_bench
 from tests import pg
 
 
+@pytest.mark.slow  # 15-45 s: the default run stays under 15 minutes on 2 cores
 def test_eight_workers_run_each_of_500_jobs_exactly_once(pg_server: pg.PgServer) -> None:
     url = pg_server.new_database(pg.TEMPLATE)
     try:

@@ -116,6 +116,7 @@ def _train_in_child(url: str) -> None:
     worker_loop(open_database(url, migrate=False), "victim", threading.Event(), FAST)
 
 
+@pytest.mark.slow  # 15-45 s: the default run stays under 15 minutes on 2 cores
 def test_training_killed_mid_run_resumes_without_losing_or_repeating_metrics(
     seeded: tuple[Database, int],
 ) -> None:

@@ -121,6 +121,7 @@ def _steps(db: Database, run_id: int) -> list[int]:
         )
 
 
+@pytest.mark.slow  # 15-45 s: the default run stays under 15 minutes on 2 cores
 def test_two_nodes_share_the_queue_and_a_lost_node_is_resumed_elsewhere(
     two_nodes: tuple[Any, Any, Any], pg_db: tuple[str, Database], tmp_path: Path
 ) -> None:
