@@ -73,6 +73,21 @@ def register(subparsers: Any) -> None:
         action="store_true",
         help="do not copy the report to $DRIVELAB_HOME/reports/ (the dashboard's list)",
     )
+    p.add_argument(
+        "--trained",
+        action="append",
+        default=[],
+        metavar="ID=CHECKPOINT",
+        help="use this checkpoint as the study's training ID instead of training it (e.g. "
+        "stochastic-s1=out/bench/agent.pt; repeat per training; the ids: --plan). Runs in "
+        "this process",
+    )
+    p.add_argument(
+        "--jobs",
+        type=int,
+        default=1,
+        help="drive the evaluations in this many processes side by side (default 1)",
+    )
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
     p.add_argument("--json", action="store_true", help="print one JSON object (paths, claims)")
     p.set_defaults(func=handle)
@@ -107,13 +122,21 @@ def handle(args: argparse.Namespace) -> int:
         profile = get_profile(results.profile["name"])  # the study's own, not --profile
         command = results.command or f"drivelab reproduce --profile {profile.name} --out {out}"
     else:
+        from workers.reproduce.trained import given_trainings, parse_trained
+
         bars = progress.silent if args.no_progress else progress.tqdm_bars
-        target = None if args.local else service.discover(args.api, args.token)
+        given = given_trainings(plan, parse_trained(args.trained))
+        # A given checkpoint is a file here, which the service's workers cannot read.
+        local = args.local or bool(given)
+        target = None if local else service.discover(args.api, args.token)
         if target is None:
             from workers.reproduce.local import LocalExecutor
 
-            executor: Any = LocalExecutor(plan, out / "work", bars)
+            executor: Any = LocalExecutor(plan, out / "work", bars, given, args.jobs)
         else:
+            if args.jobs != 1:
+                raise UserError("--jobs is for the local run; the service's workers share "
+                                "its jobs themselves (add --local to drive here)")  # fmt: skip
             executor = service.ServiceExecutor(plan, target, bars, out / "work")
         print(
             f"drivelab reproduce: profile {profile.name}, executor {executor.name}, "

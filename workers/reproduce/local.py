@@ -39,12 +39,29 @@ def _error(exc: BaseException) -> str:
 
 class LocalExecutor:
     """The stages of a study, each a method; `run_study` (workers.reproduce.runner) calls
-    them in order with a progress bar each."""
+    them in order with a progress bar each.
+
+    `given`: trainings made elsewhere (`--trained`, workers/reproduce/trained.py), used
+    instead of training them. `jobs`: evaluations driven side by side in that many worker
+    processes (each drive is one core's work; the trainings stay one at a time, since each
+    already keeps a core busy and two would only share it).
+    """
 
     name = "local"
 
-    def __init__(self, plan: Plan, work_dir: Path, bars: StageBars) -> None:
+    def __init__(
+        self,
+        plan: Plan,
+        work_dir: Path,
+        bars: StageBars,
+        given: dict[str, TrainingOutcome] | None = None,
+        jobs: int = 1,
+    ) -> None:
+        if jobs < 1:
+            raise UserError(f"--jobs {jobs}: give 1 or more worker processes")
         self.plan, self.work, self.bars = plan, Path(work_dir), bars
+        self.given = dict(given or {})
+        self.jobs = jobs
         self.drives: list[Any] = []
         self.expert: Any = None
 
@@ -98,7 +115,15 @@ class LocalExecutor:
 
     # -- trainings ---------------------------------------------------------------------
     def train_all(self, results: StudyResults) -> None:
-        specs = self.plan.runnable_trainings()
+        specs = [t for t in self.plan.runnable_trainings() if t.id not in self.given]
+        for tid, outcome in self.given.items():
+            results.trainings[tid] = outcome
+        if self.given:
+            results.notes.append(
+                f"{len(self.given)} of {len(self.plan.runnable_trainings())} trainings given "
+                "(--trained), not trained by this run: "
+                + "; ".join(f"{k}: {v.source}" for k, v in sorted(self.given.items()))
+            )
         bar = self.bars("train", len(specs) * self.plan.profile.total_steps, "step")
         try:
             for spec in specs:
@@ -146,12 +171,42 @@ class LocalExecutor:
         specs = self.plan.runnable_evaluations(stage)
         bar = self.bars(stage, len(specs), "drive")
         try:
+            if self.jobs > 1 and len(specs) > 1:
+                results.evaluations.extend(self._evaluate_side_by_side(specs, results, bar))
+                return
             for spec in specs:
                 bar.set_postfix_str(spec.id, refresh=False)
                 results.evaluations.append(self.evaluate_one(spec, results))
                 bar.update(1)
         finally:
             bar.close()
+
+    def _evaluate_side_by_side(
+        self, specs: list[EvalSpec], results: StudyResults, bar: Any
+    ) -> list[EvalOutcome]:
+        """`evaluate_one` in `jobs` spawned processes; outcomes in the plan's order.
+
+        Spawned, not forked: the parent has run BLAS (the GP fit) and may run torch, and
+        neither promises to survive a fork. Each worker gets the executor's state once."""
+        import multiprocessing
+        from concurrent.futures import ProcessPoolExecutor, as_completed
+
+        state = (self.plan, self.work, self.drives, self.expert)
+        out: dict[str, EvalOutcome] = {}
+        ctx = multiprocessing.get_context("spawn")
+        with ProcessPoolExecutor(
+            min(self.jobs, len(specs)), mp_context=ctx, initializer=_init_worker, initargs=state
+        ) as pool:
+            futures = {pool.submit(_evaluate_in_worker, s, results.trainings): s for s in specs}
+            for fut in as_completed(futures):
+                spec = futures[fut]
+                try:
+                    out[spec.id] = fut.result()
+                except Exception as exc:  # a worker died: recorded, the study goes on
+                    out[spec.id] = _failed(spec, _error(exc))
+                bar.set_postfix_str(spec.id, refresh=False)
+                bar.update(1)
+        return [out[s.id] for s in specs]
 
     def evaluate_one(self, spec: EvalSpec, results: StudyResults) -> EvalOutcome:
         from workers.pipeline.evaluation import evaluate_checkpoint
@@ -241,3 +296,39 @@ class LocalExecutor:
             out[f"{key}_var_ratio_median"] = vr.median
             out[f"{key}_var_ratio_in_range"] = vr.fraction_in_range
         return out
+
+
+def _failed(spec: EvalSpec, error: str) -> EvalOutcome:
+    return EvalOutcome(
+        id=spec.id,
+        training=spec.training,
+        mode=spec.mode,
+        stage=spec.stage,
+        track=spec.track,
+        layout=spec.layout,
+        layout_seed=spec.layout_seed,
+        summary={},
+        seconds=0.0,
+        error=error,
+    )
+
+
+_WORKER: LocalExecutor | None = None  # the executor of a side-by-side evaluation worker
+
+
+def _init_worker(plan: Plan, work: Path, drives: list[Any], expert: Any) -> None:
+    import torch
+
+    from workers.reproduce.progress import silent
+
+    torch.set_num_threads(1)  # one drive per core: the workers share the cores, not a drive
+    global _WORKER
+    _WORKER = LocalExecutor(plan, work, silent)
+    _WORKER.drives, _WORKER.expert = drives, expert
+
+
+def _evaluate_in_worker(spec: EvalSpec, trainings: dict[str, TrainingOutcome]) -> EvalOutcome:
+    assert _WORKER is not None, "the pool's initializer did not run"
+    results = StudyResults({}, {}, "local")
+    results.trainings = trainings
+    return _WORKER.evaluate_one(spec, results)

@@ -5,6 +5,8 @@ A profile names sizes (steps, seeds, rounds, layout seeds) and which parts of th
 
 - `quick`: the whole chain end to end in minutes (tiny trainings: the agents are not
   trained, so their numbers only show that every stage runs; the report says so);
+- `compare`: the paper's deterministic-vs-stochastic comparison with 3 seeds, usually on
+  the training benchmark's checkpoints (`--trained`);
 - `paper`: the paper's study and the issue's additions: 3 seeds of each main agent, 7
   rounds, the field-of-view variants, the ablations with 2 seeds, generalization on
   `gen314` with the three obstacle distributions and 5 layout seeds each.
@@ -109,7 +111,36 @@ PAPER = Profile(
     gen_random_starts=False,
 )
 
-PROFILES: dict[str, Profile] = {p.name: p for p in (QUICK, PAPER)}
+# The paper's main comparison at the size of a 2-core machine. Its trainings are meant to be
+# the training benchmark's (`--trained ID=CHECKPOINT`: a wall-clock budget, two stages and
+# a validated checkpoint, which a step count cannot express); without them it trains each
+# agent for `total_steps` with the default learner.
+COMPARE = Profile(
+    name="compare",
+    description=(
+        "the paper's main comparison: deterministic reward + single Gaussian against "
+        "stochastic reward + mixture, 3 seeds each, 7 rounds on the training road, then "
+        "gen314 with the three distributions x 3 layout seeds (barricades only, 1 round); "
+        "no field-of-view, ablation or layout-pool trainings"
+    ),
+    demo_participants=4,
+    demo_rounds=8,
+    demo_practice_rounds=2,
+    expert_seed=0,
+    total_steps=1_000_000,  # about the benchmark's 28 minutes here
+    num_envs=16,
+    seeds=(1, 2, 3),
+    ablation_seeds=(),
+    fov_seeds=(),
+    generalization_seeds=(),
+    eval_rounds=PAPER_EVAL_ROUNDS,
+    scorecard=False,  # the benchmark scores its agents; here only the paper's measures
+    gen_layout_seeds=(0, 1, 2),
+    gen_rounds=1,
+    gen_human_band=False,  # a road expert per layout seed costs minutes each
+)
+
+PROFILES: dict[str, Profile] = {p.name: p for p in (QUICK, COMPARE, PAPER)}
 
 
 def get_profile(name: str) -> Profile:

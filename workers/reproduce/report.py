@@ -277,6 +277,20 @@ def _gen_table(rows: list[dict[str, Any]]) -> str:
     return out + "</table>"
 
 
+def _trainings(trainings: dict[str, dict[str, Any]]) -> str:
+    if not trainings:
+        return "<p class=na>no trainings.</p>"
+    out = "<table><tr><th>training</th><th>env steps</th><th>minutes</th><th>made by</th></tr>"
+    for tid in sorted(trainings):
+        t = trainings[tid]
+        made = f"failed: {t['error']}" if t.get("error") else (t.get("source") or "this run")
+        out += (
+            f"<tr><td>{_e(tid)}</td><td>{int(t.get('steps') or 0):,}</td>"
+            f"<td>{float(t.get('seconds') or 0) / 60:.1f}</td><td>{_e(made)}</td></tr>"
+        )
+    return out + "</table>"
+
+
 def _figures(doc: dict[str, Any]) -> str:
     out = ""
     for key, (title, text) in PAPER_FIGURES.items():
@@ -336,6 +350,7 @@ made {_e(doc["made_at"])} · wall time {doc["total_seconds"]:.0f} s ({stages}).<
 {est_html}
 <h2>The paper's claims beside our numbers</h2>{_claims(doc["claims"])}
 <h2>Figures: the paper's (described) beside ours</h2>{_figures(doc)}
+<h2>Trainings</h2>{_trainings(doc["trainings"])}
 <h2>Deterministic vs stochastic agent (Figs 7-10), own road, {p["eval_rounds"]} rounds</h2>
 {_table(t["main"], lead)}
 <h2>Field of view (Fig 11), deterministic driving</h2>{_table(t["field_of_view"], lead)}

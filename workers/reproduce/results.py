@@ -31,6 +31,8 @@ class TrainingOutcome:
     seconds: float
     run_id: int | None = None  # the service's run
     error: str | None = None
+    # None: trained by this study; else where it came from (`--trained`, trained.py)
+    source: str | None = None
 
 
 @dataclass
