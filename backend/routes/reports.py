@@ -3,7 +3,9 @@
 `drivelab reproduce` publishes each report to `reports/<name>/` of the data folder
 (report.html, report.json, *.png). `GET /api/reports` lists them (the dashboard's page
 `/reports`, web/reports.html, shows that list; `/reports/` redirects there),
-`GET /reports/{name}/{file}` serves one file. Only those three
+`GET /reports/{name}/{file}` serves one file. The reports of the studies that the README
+cites are committed in `workers/reproduce/published/` and listed beside them, so that a
+fresh clone's dashboard shows them (a published report of the same name wins). Only those three
 kinds of file, only names of letters, digits, `_`, `.`, `-` (no leading dot), and only
 files that resolve inside the reports folder: no path traversal, no link out. Admin only,
 like every other route here (the browser's session cookie works).
@@ -49,8 +51,18 @@ class ReportList(BaseModel):
     items: list[ReportOut]
 
 
+# Committed with the repository: read here as files, not imported (the API process imports
+# nothing of workers/ that loads the learner).
+SHIPPED_REPORTS = Path(__file__).resolve().parents[2] / "workers" / "reproduce" / "published"
+
+
 def reports_root(request: Request) -> Path:
     return Path(request.app.state.db.data_dir) / REPORTS_DIR
+
+
+def reports_roots(request: Request) -> list[Path]:
+    """Where reports are looked for, first match wins: the data folder, then the shipped."""
+    return [reports_root(request), SHIPPED_REPORTS]
 
 
 def _inside(root: Path, *parts: str) -> Path | None:
@@ -90,18 +102,21 @@ def _summary(root: Path, name: str) -> ReportOut | None:
     )
 
 
-def list_reports(root: Path) -> list[ReportOut]:
-    if not root.is_dir():
-        return []
-    found = [_summary(root, p.name) for p in root.iterdir()]
-    items = [r for r in found if r is not None]
-    return sorted(items, key=lambda r: (r.made_at or "", r.name), reverse=True)
+def list_reports(*roots: Path) -> list[ReportOut]:
+    seen: dict[str, ReportOut] = {}
+    for root in roots:
+        if not root.is_dir():
+            continue
+        for p in sorted(root.iterdir()):
+            if p.name not in seen and (summary := _summary(root, p.name)) is not None:
+                seen[p.name] = summary
+    return sorted(seen.values(), key=lambda r: (r.made_at or "", r.name), reverse=True)
 
 
 @router.get("/api/reports", response_model=ReportList)
 def get_reports(request: Request) -> ReportList:
     """The published study reports, newest first (`drivelab reproduce`)."""
-    return ReportList(items=list_reports(reports_root(request)))
+    return ReportList(items=list_reports(*reports_roots(request)))
 
 
 @router.get("/reports/", include_in_schema=False)
@@ -114,7 +129,14 @@ def reports_page() -> RedirectResponse:
 def report_file(request: Request, name: str, file: str) -> FileResponse:
     """One file of a report: its page, its JSON or one of its PNGs."""
     suffix = Path(file).suffix
-    path = _inside(reports_root(request), name, file) if suffix in MEDIA_TYPES else None
+    path = None
+    if suffix in MEDIA_TYPES:
+        # The first root that has the report (its page) serves its files: two folders of
+        # one name are never mixed.
+        for root in reports_roots(request):
+            if _inside(root, name, "report.html") is not None:
+                path = _inside(root, name, file)
+                break
     if path is None or not path.is_file():
         raise not_found("report file", f"{name}/{file}", ["path", "file"])
     return FileResponse(

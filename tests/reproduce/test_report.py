@@ -52,6 +52,30 @@ def test_claims_are_computed_per_seed() -> None:
     assert claims["turing_40pct"]["status"] == "not measured"
 
 
+def test_a_claim_is_shown_only_when_its_whole_interval_agrees() -> None:
+    from workers.reproduce.claims import shown
+
+    below = lambda x: x < 0  # noqa: E731
+    assert shown(below, seed_interval([-3.0, -2.0, -2.5])) is True
+    assert shown(below, seed_interval([1.0, 2.0, 1.5])) is False
+    assert shown(below, seed_interval([-40.0, 2.0, -1.0])) is None  # spans 0
+    assert shown(below, seed_interval([-1.0])) is None  # one seed: no interval
+    assert shown(None, seed_interval([-3.0, -2.0])) is None
+    r = fake_results(seeds=(1, 2))
+    claims = {c["id"]: c for c in evaluate_claims(r, "x", skipped_groups(r))}
+    assert all("shown" in c for c in claims.values())
+
+
+def test_near_zero_variance_ratios_read_as_the_cap() -> None:
+    from workers.reproduce.claims import LOG_DISTANCE_CAP, _log_distance
+
+    # A deterministic policy's ratio is 0 or float noise: both read as the cap, so the
+    # difference between two agents is not set by that noise.
+    assert _log_distance(0.0) == _log_distance(1e-30) == LOG_DISTANCE_CAP
+    assert _log_distance(0.25) == pytest.approx(2.0) and _log_distance(4.0) == pytest.approx(2.0)
+    assert _log_distance(1.0) == 0.0
+
+
 def test_the_fov_claim_pairs_seeds() -> None:
     r = fake_results(seeds=(1, 2), with_fov=True)
     claims = {c["id"]: c for c in evaluate_claims(r, "x", skipped_groups(r))}

@@ -21,7 +21,12 @@ PNG = b"\x89PNG\r\n\x1a\n" + b"\0" * 64
 
 
 @pytest.fixture
-def app_and_root(db_url: str) -> Iterator[tuple[TestClient, TestClient, Path]]:
+def app_and_root(
+    db_url: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> Iterator[tuple[TestClient, TestClient, Path]]:
+    import backend.routes.reports as reports
+
+    monkeypatch.setattr(reports, "SHIPPED_REPORTS", tmp_path / "shipped")  # none by default
     app = create_app(Settings(db_url=db_url, admin_token=TOKEN))
     root = Path(app.state.db.data_dir) / "reports"
     with (
@@ -96,3 +101,32 @@ def test_no_path_traversal(app_and_root, tmp_path: Path) -> None:
         assert r.status_code == 404, (url, r.status_code)
         assert "TOP-SECRET" not in r.text and "OUTSIDE-CONTENT" not in r.text
     assert "linked" not in [i["name"] for i in admin.get("/api/reports").json()["items"]]
+
+
+def test_shipped_reports_are_listed_and_served(app_and_root, tmp_path: Path) -> None:
+    admin, anon, root = app_and_root
+    shipped = tmp_path / "shipped"
+    make_report(shipped, "compare-1", "2026-12-16T11:00:00Z")
+    make_report(shipped, "quick-1", "2026-12-16T08:00:00Z")
+    (shipped / "quick-1" / "only-shipped.png").write_bytes(PNG)
+    make_report(root, "quick-1", "2026-12-16T09:00:00Z")  # published: wins over the shipped
+    items = admin.get("/api/reports").json()["items"]
+    assert [(i["name"], i["made_at"]) for i in items] == [
+        ("compare-1", "2026-12-16T11:00:00Z"), ("quick-1", "2026-12-16T09:00:00Z")]  # fmt: skip
+    assert admin.get("/reports/compare-1/fig7.png").content == PNG
+    # A name is one folder: the published quick-1 does not lend the shipped one's files.
+    assert admin.get("/reports/quick-1/only-shipped.png").status_code == 404
+    assert anon.get("/reports/compare-1/report.html").status_code == 401
+
+
+def test_the_repositorys_shipped_reports_are_whole() -> None:
+    """Each committed report lists (page + JSON), says it is synthetic and has its figures."""
+    import backend.routes.reports as reports
+
+    items = reports.list_reports(reports.SHIPPED_REPORTS)
+    assert items, "workers/reproduce/published/ holds the README's study reports"
+    for item in items:
+        assert item.synthetic and item.claims_measured > 0
+        doc = json.loads((reports.SHIPPED_REPORTS / item.name / "report.json").read_text())
+        for png in filter(None, doc["figures"].values()):
+            assert (reports.SHIPPED_REPORTS / item.name / png).is_file(), png

@@ -69,9 +69,14 @@ def difference(
     return per_seed
 
 
+LOG_DISTANCE_CAP = 10.0  # |log2 variance ratio| at most: a ratio of 2^-10 or 2^10
+
+
 def _log_distance(x: float) -> float:
     """|log2 ratio|: 0 when the agent's lap-to-lap variance equals the expert's."""
-    return abs(math.log2(x)) if x > 0 else 10.0  # a zero variance: 2^-10 of the expert's
+    # A variance of 2^-10 of the expert's or less (a deterministic policy's rounds differ by
+    # float noise, 1e-30) reads as 10: else the noise, not the driving, sets the difference.
+    return min(abs(math.log2(x)), LOG_DISTANCE_CAP) if x > 0 else LOG_DISTANCE_CAP
 
 
 def barricade_share(group: str, what: str = "passed") -> PerSeed:
@@ -330,6 +335,7 @@ def evaluate_claims(r: StudyResults, command: str, skipped: dict[str, str]) -> l
             "unit": c.unit,
             "per_seed": {},
             "supports": None,
+            "shown": None,
             "note": c.note,
         }
         reasons = [f"{g}: {skipped[g]}" for g in c.needs if g in skipped]
@@ -352,10 +358,21 @@ def evaluate_claims(r: StudyResults, command: str, skipped: dict[str, str]) -> l
                 row["our_value"] = iv["mean"]
                 row["interval"] = iv
                 row["supports"] = bool(c.supports(iv["mean"])) if c.supports else None
+                row["shown"] = shown(c.supports, iv)
                 row["status"] = "measured"
                 row["text"] = fmt_interval(iv, c.unit, 3 if c.unit == "1/m" else 2)
         out.append(row)
     return out
+
+
+def shown(test: Callable[[float], bool] | None, iv: dict[str, Any]) -> bool | None:
+    """Whether the seeds settle it: True when the whole t interval agrees with the claim,
+    False when the whole interval disagrees, None when it spans both or there is no interval
+    (one seed). `supports` reads the mean alone."""
+    if test is None or iv.get("low") is None or iv.get("high") is None:
+        return None
+    low, high = bool(test(iv["low"])), bool(test(iv["high"]))
+    return low if low == high else None
 
 
 def group_of(e: EvalOutcome) -> str:

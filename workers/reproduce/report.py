@@ -238,7 +238,8 @@ def _table(rows: list[dict[str, Any]], lead: tuple[str, ...]) -> str:
 def _claims(claims: list[dict[str, Any]]) -> str:
     out = (
         "<table><tr><th>id</th><th>the paper</th><th>paper's value</th><th>ours (mean "
-        "[t 95 % over seeds])</th><th>agrees?</th><th>figure</th></tr>"
+        "[t 95 % over seeds])</th><th>agrees? (the mean; and the interval)</th>"
+        "<th>figure</th></tr>"
     )
     for c in claims:
         if c["status"] == "measured":
@@ -246,6 +247,11 @@ def _claims(claims: list[dict[str, Any]]) -> str:
             agree = {True: "<span class=yes>yes</span>", False: "<span class=no>no</span>"}.get(
                 c["supports"], "<span class=na>—</span>"
             )
+            if c["supports"] is not None:
+                agree += {True: " <small>(shown: the whole interval)</small>",
+                          False: " <small>(the whole interval disagrees)</small>"}.get(
+                    c.get("shown"), " <small>(not shown: the interval spans both sides, "
+                    "or one seed)</small>")  # fmt: skip
         else:
             ours, agree = f"<span class=na>{_e(c['status'])}</span>", "<span class=na>—</span>"
         fig = f"<a href='{_e(c['figure'])}'>{_e(c['figure'])}</a>" if c.get("figure") else "—"
