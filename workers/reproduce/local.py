@@ -212,15 +212,7 @@ class LocalExecutor:
         from workers.pipeline.evaluation import evaluate_checkpoint
 
         t0 = time.perf_counter()
-        base = dict(
-            id=spec.id,
-            training=spec.training,
-            mode=spec.mode,
-            stage=spec.stage,
-            track=spec.track,
-            layout=spec.layout,
-            layout_seed=spec.layout_seed,
-        )
+        base = _outcome_fields(spec)
         trained = results.trainings.get(spec.training)
         if trained is None or trained.checkpoint is None:
             return EvalOutcome(
@@ -298,8 +290,9 @@ class LocalExecutor:
         return out
 
 
-def _failed(spec: EvalSpec, error: str) -> EvalOutcome:
-    return EvalOutcome(
+def _outcome_fields(spec: EvalSpec) -> dict[str, Any]:
+    """The EvalOutcome fields that name the drive (its spec's)."""
+    return dict(
         id=spec.id,
         training=spec.training,
         mode=spec.mode,
@@ -307,10 +300,11 @@ def _failed(spec: EvalSpec, error: str) -> EvalOutcome:
         track=spec.track,
         layout=spec.layout,
         layout_seed=spec.layout_seed,
-        summary={},
-        seconds=0.0,
-        error=error,
     )
+
+
+def _failed(spec: EvalSpec, error: str) -> EvalOutcome:
+    return EvalOutcome(**_outcome_fields(spec), summary={}, seconds=0.0, error=error)
 
 
 _WORKER: LocalExecutor | None = None  # the executor of a side-by-side evaluation worker
