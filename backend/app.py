@@ -47,6 +47,9 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     async def lifespan(_app: FastAPI) -> AsyncIterator[None]:
         yield
         app.state.stopping.set()
+        votes = getattr(app.state, "vote_store", None)
+        if votes is not None:
+            votes.close()
         db.dispose()
 
     app = FastAPI(

@@ -21,6 +21,16 @@ from sqlalchemy.engine import make_url
 from sqlalchemy.orm import Session, sessionmaker
 
 DEFAULT_HOME = Path("~/.drivelab")
+SQLITE_BUSY_TIMEOUT_S = 30.0  # how long a connection waits for another one's write lock
+# Every SQLite connection that writes: the engine's, and the vote store's own
+# (backend/studies/voting.py). NORMAL in WAL mode survives a killed process (only power
+# loss can drop the last commits), and is several times faster than FULL for the many
+# small job writes.
+SQLITE_PRAGMAS = (
+    "PRAGMA journal_mode=WAL",
+    "PRAGMA synchronous=NORMAL",
+    "PRAGMA foreign_keys=ON",
+)
 
 
 class StoreSettings(BaseSettings):
@@ -87,7 +97,7 @@ def make_engine(url: str | None = None, **kwargs: Any) -> Engine:
             # serialises writers. The overflow is unbounded on purpose: an SQLite connection
             # is just an open file, and a bounded pool can make an async route wait for a
             # connection on the event loop, which is the very thread that would return one.
-            connect_args={"check_same_thread": False, "timeout": 30},
+            connect_args={"check_same_thread": False, "timeout": SQLITE_BUSY_TIMEOUT_S},
             pool_size=kwargs.pop("pool_size", 16),
             max_overflow=kwargs.pop("max_overflow", -1),
             **kwargs,
@@ -98,12 +108,9 @@ def make_engine(url: str | None = None, **kwargs: Any) -> Engine:
         # Take transaction control from the sqlite3 module so that BEGIN IMMEDIATE works.
         dbapi_conn.isolation_level = None
         cur = dbapi_conn.cursor()
-        cur.execute("PRAGMA journal_mode=WAL")
-        # NORMAL in WAL mode survives a killed process (only power loss can drop the last
-        # commits), and is several times faster than FULL for the many small job writes.
-        cur.execute("PRAGMA synchronous=NORMAL")
-        cur.execute("PRAGMA foreign_keys=ON")
-        cur.execute("PRAGMA busy_timeout=30000")
+        for pragma in SQLITE_PRAGMAS:
+            cur.execute(pragma)
+        cur.execute(f"PRAGMA busy_timeout={int(SQLITE_BUSY_TIMEOUT_S * 1000)}")
         cur.close()
 
     @event.listens_for(engine, "begin")

@@ -3,7 +3,8 @@
 Starts `drivelab serve` (no workers, no seed) on a temporary database holding one open study,
 then N concurrent anonymous voters (asyncio tasks, each a browser of its own: its own httpx
 client, cookie jar and keep-alive connection) run the voting page's loop for a bounded time:
-next item, its clip, the vote. A voter who has judged every clip makes way for a new one.
+next item, its clip, watching it for `--think-s` (10 s ± 50 % by default), the vote. A voter
+who has judged every clip makes way for a new one.
 Afterwards the votes in the database are counted: every acknowledged vote (a 200 that said
 `stored`) must be there.
 
@@ -41,6 +42,10 @@ from typing import Any
 REPO = Path(__file__).resolve().parents[2]
 START_TIMEOUT_S = 120.0
 REAL_CLIP_BYTES = 52_224  # a 20 s clip of the paper track (payload_bytes of a built study)
+# A voter watches a clip before answering: half of a default 20 s clip on average. Voters
+# who never pause measure capacity, not a study's latency (200 of them always have 200
+# requests queued, so their p99 is that queue): `--think-s 0`.
+DEFAULT_THINK_S = 10.0
 # A voter asks one thing at a time (next, its clip, the vote): one keep-alive connection.
 VOTER_CONNECTIONS = 1
 # gc's third threshold during the run: never reached, so no full collection.
@@ -333,8 +338,9 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     p.add_argument(
         "--think-s",
         type=float,
-        default=0.0,
-        help="seconds a voter watches before voting, ±50 %% (default 0: as fast as possible)",
+        default=DEFAULT_THINK_S,
+        help=f"seconds a voter watches a clip before voting, ±50 %% (default {DEFAULT_THINK_S:g}; "
+        "0: as fast as possible, the server's capacity)",
     )
     p.add_argument(
         "--voter-limit", type=float, default=0.0, help="votes per voter per minute (0: off)"
@@ -343,6 +349,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     args = p.parse_args(argv)
     if not (1 <= args.voters <= 2000 and 1 <= args.seconds <= 600 and 2 <= args.items <= 5000):
         p.error("--voters 1..2000, --seconds 1..600, --items 2..5000")
+    if not 0 <= args.think_s <= args.seconds:
+        p.error("--think-s: 0 (no pause) up to --seconds")
     from workers.cli.serve import DEFAULT_API_PROCESSES
 
     processes = args.api_processes or DEFAULT_API_PROCESSES

@@ -33,7 +33,7 @@ from sqlalchemy.engine import make_url
 
 from backend.exceptions import Conflict, Invalid, NotFound
 from backend.studies.crud import HUMAN_TRUTHS, PAIR_ANSWERS, SINGLE_ANSWERS, token_hash
-from db.engine import Database, is_sqlite
+from db.engine import SQLITE_BUSY_TIMEOUT_S, SQLITE_PRAGMAS, Database, is_sqlite
 from db.models import utcnow
 
 STUDY_TTL_S = 1.0
@@ -47,13 +47,7 @@ CLIP_CACHE_BYTES = 64 * 2**20
 # triggered it, and every vote queued behind it on `write_lock`, waited. Here a thread of
 # its own runs it after every CHECKPOINT_EVERY_COMMITS commits, outside the lock; a PASSIVE
 # checkpoint blocks no reader and no writer.
-WRITER_PRAGMAS = (
-    "PRAGMA journal_mode=WAL",
-    "PRAGMA synchronous=NORMAL",
-    "PRAGMA foreign_keys=ON",
-    "PRAGMA wal_autocheckpoint=0",
-)
-WRITER_BUSY_TIMEOUT_S = 30.0  # the engine's (db/engine.py)
+WRITER_PRAGMAS = (*SQLITE_PRAGMAS, "PRAGMA wal_autocheckpoint=0")
 # A vote adds 2-4 pages to the log: about SQLite's own 1,000-page default.
 CHECKPOINT_EVERY_COMMITS = 300
 # How SQLAlchemy's SQLite DateTime stores a naive datetime (and parses it back).
@@ -154,6 +148,8 @@ class _Reads:
         file = url.get_backend_name() == "sqlite" and url.database not in (None, "", ":memory:")
         self.path: str | None = str(url.database) if file else None
         self._local = threading.local()
+        self._conns: list[sqlite3.Connection] = []
+        self._conns_lock = threading.Lock()
 
     @property
     def local(self) -> bool:
@@ -166,11 +162,25 @@ class _Reads:
                 return [tuple(r) for r in conn.execute(text(sql), params)]
         conn: sqlite3.Connection | None = getattr(self._local, "conn", None)
         if conn is None:
-            # Closed when its thread's local storage goes (the thread or this store ends).
-            conn = sqlite3.connect(self.path, isolation_level=None, timeout=30)
+            # One per thread, used only by it; `close` (at shutdown) may close it from another.
+            conn = sqlite3.connect(
+                self.path,
+                isolation_level=None,
+                timeout=SQLITE_BUSY_TIMEOUT_S,
+                check_same_thread=False,
+            )
             conn.execute("PRAGMA query_only=ON")
             self._local.conn = conn
+            with self._conns_lock:
+                self._conns.append(conn)
         return conn.execute(sql, params).fetchall()
+
+    def close(self) -> None:
+        with self._conns_lock:
+            conns, self._conns = self._conns, []
+        for conn in conns:
+            conn.close()
+        self._local = threading.local()
 
 
 class VoteStore:
@@ -195,6 +205,15 @@ class VoteStore:
         self.write_lock: contextlib.AbstractContextManager[Any] = (
             self._lock if self._lock is not None else contextlib.nullcontext()
         )
+
+    def close(self) -> None:
+        """Close this store's own SQLite connections (the app's shutdown, beside the
+        database's `dispose`); a later call opens new ones."""
+        with self.write_lock:
+            conns, self._write_conns = list(self._write_conns.values()), {}
+        for conn in conns:
+            conn.close()
+        self._reads.close()
 
     @property
     def reads_are_local(self) -> bool:
@@ -378,7 +397,9 @@ class VoteStore:
         """Copy the log into the database (PASSIVE: whatever no reader still needs)."""
         try:
             assert self._reads.path is not None
-            conn = sqlite3.connect(self._reads.path, isolation_level=None, timeout=30)
+            conn = sqlite3.connect(
+                self._reads.path, isolation_level=None, timeout=SQLITE_BUSY_TIMEOUT_S
+            )
             try:
                 conn.execute("PRAGMA wal_checkpoint(PASSIVE)").fetchone()
             finally:
@@ -398,7 +419,7 @@ class VoteStore:
                 self._reads.path,
                 isolation_level=None,
                 check_same_thread=False,
-                timeout=WRITER_BUSY_TIMEOUT_S if wait else 0.0,
+                timeout=SQLITE_BUSY_TIMEOUT_S if wait else 0.0,
             )
             for pragma in WRITER_PRAGMAS:
                 conn.execute(pragma)

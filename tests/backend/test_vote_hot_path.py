@@ -214,3 +214,21 @@ def test_checkpoints_run_in_their_own_thread_and_no_vote_waits_for_one(
         assert busy == 0 and log == copied
     finally:
         db.dispose()
+
+
+def test_the_apps_shutdown_closes_the_vote_stores_connections(tmp_path: Path) -> None:
+    url = f"sqlite:///{tmp_path / 'drivelab.db'}"
+    slug = bench.make_study(url, ITEMS, 64)
+    with TestClient(_app(url)) as c:
+        c.post(f"/vote/{slug}/api/start", json={})
+        item = c.get(f"/vote/{slug}/api/next").json()["item"]
+        assert c.post(f"/vote/{slug}/api/votes", json={"item": item, "answer": "person"}).json()[
+            "stored"
+        ]
+        votes: VoteStore = c.app.state.vote_store  # type: ignore[attr-defined]
+        opened = [*votes._write_conns.values(), *votes._reads._conns]
+        assert opened  # the vote wrote, the next item read, each on its own connection
+    for conn in opened:
+        with pytest.raises(sqlite3.ProgrammingError, match="closed"):
+            conn.execute("SELECT 1")
+    assert not votes._write_conns and not votes._reads._conns

@@ -80,6 +80,8 @@ def test_the_fov_claim_pairs_seeds() -> None:
     r = fake_results(seeds=(1, 2), with_fov=True)
     claims = {c["id"]: c for c in evaluate_claims(r, "x", skipped_groups(r))}
     assert claims["fov_speed_bias"]["per_seed"] == {"1": pytest.approx(-3.0)}
+    # The look-ahead agent of the fakes is as fast as the 300 m one: a difference of 0.
+    assert claims["fov_lookahead_speed_bias"]["per_seed"] == {"1": pytest.approx(0.0)}
 
 
 def fake_figures(results, folder: Path, rows) -> dict:

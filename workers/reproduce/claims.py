@@ -144,6 +144,26 @@ class Claim:
     note: str = ""
 
 
+def fov_claim(claim_id: str, group: str, variant: str, how: str) -> Claim:
+    """The Fig 11 hypothesis for one way of seeing farther: the speed bias of `group`
+    minus the 300 m agent's with the same seed (both stochastic reward + mixture,
+    deterministic driving); < 0 supports it."""
+    return Claim(
+        claim_id,
+        f"The remaining speed difference results from the limited field of view (300 m){variant}.",
+        "hypothesis (Fig 11), not tested in the paper",
+        "fig11_field_of_view.png",
+        difference(
+            metric(group, "deterministic", "speed_bias_kmh"),
+            metric("stochastic", "deterministic", "speed_bias_kmh"),
+        ),
+        "km/h",
+        lambda x: x < 0,
+        (group, "stochastic"),
+        f"paired per seed: speed bias {how}; < 0 supports the hypothesis",
+    )
+
+
 CLAIMS: tuple[Claim, ...] = (
     Claim(
         "det_track_position",
@@ -254,20 +274,18 @@ CLAIMS: tuple[Claim, ...] = (
         "paired per seed: speed bias of the single-Gaussian agent minus the mixture agent "
         "(both stochastic reward)",
     ),
-    Claim(
+    fov_claim(
         "fov_speed_bias",
-        "The remaining speed difference results from the limited field of view (300 m).",
-        "hypothesis (Fig 11), not tested in the paper",
-        "fig11_field_of_view.png",
-        difference(
-            metric("fov-long", "deterministic", "speed_bias_kmh"),
-            metric("stochastic", "deterministic", "speed_bias_kmh"),
-        ),
-        "km/h",
-        lambda x: x < 0,
-        ("fov-long", "stochastic"),
-        "paired per seed: speed bias with a 600 m sensor minus with 300 m; < 0 supports "
-        "the hypothesis",
+        "fov-long",
+        "",
+        "with a 600 m sensor minus with 300 m",
+    ),
+    fov_claim(
+        "fov_lookahead_speed_bias",
+        "fov-lookahead",
+        ": knowing the road beyond the sensor (look-ahead features)",
+        "with the look-ahead features (the curvature and the next barricade beyond the "
+        "300 m sensor) minus without",
     ),
     Claim(
         "gen_stochastic_avoids_all",

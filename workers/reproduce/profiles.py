@@ -41,7 +41,7 @@ class Profile:
     num_envs: int  # parallel cars of each training
     seeds: tuple[int, ...]  # of each main agent (deterministic, stochastic)
     ablation_seeds: tuple[int, ...]  # of each ablation variant; () leaves them out
-    fov_seeds: tuple[int, ...]  # of the long-sensor variants; () leaves them out
+    fov_seeds: tuple[int, ...]  # of the field-of-view variants; () leaves them out
     generalization_seeds: tuple[int, ...]  # of the layout-pool training; () leaves it out
     hidden_sizes: tuple[int, ...] = (600, 600)  # the paper's actor
     # evaluations
@@ -121,7 +121,9 @@ COMPARE = Profile(
         "the paper's main comparison: deterministic reward + single Gaussian against "
         "stochastic reward + mixture, 3 seeds each, 7 rounds on the training road, then "
         "gen314 with the three distributions x 3 layout seeds (barricades only, 1 round); "
-        "no field-of-view, ablation or layout-pool trainings"
+        "the field-of-view test (a 600 m sensor, and the look-ahead features, each with "
+        "the stochastic reward + mixture and the same 3 seeds); no ablation or layout-pool "
+        "trainings"
     ),
     demo_participants=4,
     demo_rounds=8,
@@ -131,7 +133,7 @@ COMPARE = Profile(
     num_envs=16,
     seeds=(1, 2, 3),
     ablation_seeds=(),
-    fov_seeds=(),
+    fov_seeds=(1, 2, 3),
     generalization_seeds=(),
     eval_rounds=PAPER_EVAL_ROUNDS,
     scorecard=False,  # the benchmark scores its agents; here only the paper's measures
