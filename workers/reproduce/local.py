@@ -23,6 +23,7 @@ from workers.reproduce.results import (
     StudyResults,
     TrainingOutcome,
     band_from_checkpoint_band,
+    drive_fields,
     gp_band,
     thin_trace,
 )
@@ -203,7 +204,7 @@ class LocalExecutor:
                 try:
                     out[spec.id] = fut.result()
                 except Exception as exc:  # a worker died: recorded, the study goes on
-                    out[spec.id] = _failed(spec, _error(exc))
+                    out[spec.id] = EvalOutcome.failed(spec, _error(exc))
                 bar.set_postfix_str(spec.id, refresh=False)
                 bar.update(1)
         return [out[s.id] for s in specs]
@@ -212,12 +213,10 @@ class LocalExecutor:
         from workers.pipeline.evaluation import evaluate_checkpoint
 
         t0 = time.perf_counter()
-        base = _outcome_fields(spec)
+        base = drive_fields(spec)
         trained = results.trainings.get(spec.training)
         if trained is None or trained.checkpoint is None:
-            return EvalOutcome(
-                **base, summary={}, seconds=0.0, error=f"training {spec.training} did not finish"
-            )
+            return EvalOutcome.failed(spec, f"training {spec.training} did not finish")
         kwargs: dict[str, Any] = {
             "track": spec.track,
             "layout": spec.layout,
@@ -238,9 +237,7 @@ class LocalExecutor:
             ev = evaluate_checkpoint(trained.checkpoint, spec.rounds, spec.mode, 0, **kwargs)
             measured = self.measure(ev.result, spec.stage)
         except Exception as exc:  # recorded; the study goes on
-            return EvalOutcome(
-                **base, summary={}, seconds=time.perf_counter() - t0, error=_error(exc)
-            )
+            return EvalOutcome.failed(spec, _error(exc), time.perf_counter() - t0)
         return EvalOutcome(**base, seconds=time.perf_counter() - t0, **measured)
 
     def measure(self, r: Any, stage: str) -> dict[str, Any]:
@@ -288,23 +285,6 @@ class LocalExecutor:
             out[f"{key}_var_ratio_median"] = vr.median
             out[f"{key}_var_ratio_in_range"] = vr.fraction_in_range
         return out
-
-
-def _outcome_fields(spec: EvalSpec) -> dict[str, Any]:
-    """The EvalOutcome fields that name the drive (its spec's)."""
-    return dict(
-        id=spec.id,
-        training=spec.training,
-        mode=spec.mode,
-        stage=spec.stage,
-        track=spec.track,
-        layout=spec.layout,
-        layout_seed=spec.layout_seed,
-    )
-
-
-def _failed(spec: EvalSpec, error: str) -> EvalOutcome:
-    return EvalOutcome(**_outcome_fields(spec), summary={}, seconds=0.0, error=error)
 
 
 _WORKER: LocalExecutor | None = None  # the executor of a side-by-side evaluation worker

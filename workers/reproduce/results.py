@@ -11,11 +11,14 @@ from __future__ import annotations
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from workers.pipeline.report import json_safe
+
+if TYPE_CHECKING:
+    from workers.reproduce.plan import EvalSpec
 
 TRACE_KEYS = ("station_in_lap", "D", "V", "round")
 RESULTS_FILE = "results.json"
@@ -51,6 +54,19 @@ class EvalOutcome:
     agent_band: dict[str, np.ndarray] | None = None  # the agent's own GP fit (BAND_KEYS)
     barricades: list[dict[str, Any]] = field(default_factory=list)
     error: str | None = None
+
+    @classmethod
+    def failed(cls, spec: EvalSpec, error: str, seconds: float = 0.0) -> EvalOutcome:
+        """A drive of `spec` (an EvalSpec) that did not happen or did not finish."""
+        return cls(**drive_fields(spec), summary={}, seconds=seconds, error=error)
+
+
+def drive_fields(spec: EvalSpec) -> dict[str, Any]:
+    """The EvalOutcome fields that name a drive: its EvalSpec's."""
+    return {k: getattr(spec, k) for k in DRIVE_FIELDS}
+
+
+DRIVE_FIELDS = ("id", "training", "mode", "stage", "track", "layout", "layout_seed")
 
 
 @dataclass

@@ -21,9 +21,15 @@ from typing import Any
 import numpy as np
 
 from workers.errors import UserError
-from workers.reproduce.plan import Plan, TrainingSpec, train_config_dict
+from workers.reproduce.plan import EvalSpec, Plan, TrainingSpec, train_config_dict
 from workers.reproduce.progress import StageBars
-from workers.reproduce.results import EvalOutcome, StudyResults, TrainingOutcome, thin_trace
+from workers.reproduce.results import (
+    EvalOutcome,
+    StudyResults,
+    TrainingOutcome,
+    drive_fields,
+    thin_trace,
+)
 
 DEFAULT_API_URL = "http://127.0.0.1:8000"
 PROBE_TIMEOUT_S = 0.5  # a service on this machine answers its health check at once
@@ -259,18 +265,7 @@ class ServiceExecutor:
             t = results.trainings.get(spec.training)
             if t is None or t.run_id is None or t.error:
                 results.evaluations.append(
-                    EvalOutcome(
-                        spec.id,
-                        spec.training,
-                        spec.mode,
-                        spec.stage,
-                        spec.track,
-                        spec.layout,
-                        spec.layout_seed,
-                        {},
-                        0.0,
-                        error=f"training {spec.training} did not finish",
-                    )
+                    EvalOutcome.failed(spec, f"training {spec.training} did not finish")
                 )
                 continue
             body = {"rounds": spec.rounds, "mode": spec.mode, "seed": 0}
@@ -284,20 +279,7 @@ class ServiceExecutor:
             try:
                 ev = self.api.call("POST", f"/api/runs/{t.run_id}/evaluations", body)
             except UserError as exc:  # e.g. a track the service's evaluation cannot drive yet
-                results.evaluations.append(
-                    EvalOutcome(
-                        spec.id,
-                        spec.training,
-                        spec.mode,
-                        spec.stage,
-                        spec.track,
-                        spec.layout,
-                        spec.layout_seed,
-                        {},
-                        0.0,
-                        error=str(exc),
-                    )
-                )
+                results.evaluations.append(EvalOutcome.failed(spec, str(exc)))
                 continue
             queued.append((spec, ev))
         bar = self.bars(stage, len(queued), "drive")
@@ -309,30 +291,18 @@ class ServiceExecutor:
         per = (time.perf_counter() - t0) / max(len(queued), 1)
         for spec, ev in queued:
             job = final[int(ev["job_id"])]
-            base = (
-                spec.id,
-                spec.training,
-                spec.mode,
-                spec.stage,
-                spec.track,
-                spec.layout,
-                spec.layout_seed,
-            )
             if job["status"] != "succeeded":
-                results.evaluations.append(
-                    EvalOutcome(
-                        *base, {}, per, error=f"job {job['id']} {job['status']}: {job.get('error')}"
-                    )
-                )
+                error = f"job {job['id']} {job['status']}: {job.get('error')}"
+                results.evaluations.append(EvalOutcome.failed(spec, error, per))
                 continue
-            results.evaluations.append(self.read_evaluation(base, int(ev["id"]), per, stage))
+            results.evaluations.append(self.read_evaluation(spec, int(ev["id"]), per, stage))
 
     def read_evaluation(
-        self, base: tuple[Any, ...], ev_id: int, seconds: float, stage: str
+        self, spec: EvalSpec, ev_id: int, seconds: float, stage: str
     ) -> EvalOutcome:
         ev = self.api.call("GET", f"/api/evaluations/{ev_id}")
         summary = dict((ev.get("similarity") or {}).get("band") or {})
-        run_id = self.runs.get(base[1])
+        run_id = self.runs.get(spec.training)
         drives = (
             self.api.call("GET", f"/api/drives?run_id={run_id}&limit=500")["items"]
             if run_id
@@ -342,7 +312,7 @@ class ServiceExecutor:
         for k, d in enumerate(x for x in drives if x.get("evaluation_id") == ev_id):
             cols = self.api.call("GET", f"/api/drives/{d['id']}/samples?every=1")["columns"]
             s = np.asarray(cols["s_m"])
-            s_all.append(np.mod(s, self.length_m) if self.length_m and base[4] is None else s)
+            s_all.append(np.mod(s, self.length_m) if self.length_m and spec.track is None else s)
             d_all.append(np.asarray(cols["D_m"]))
             v_all.append(np.asarray(cols["V_kmh"]))
             r_all.append(np.full(len(s), k))
@@ -356,7 +326,7 @@ class ServiceExecutor:
                 )
         agent_fit = ev.get("agent_gp_fit_id")
         return EvalOutcome(
-            *base,
+            **drive_fields(spec),
             summary=summary,
             seconds=seconds,
             trace=trace,
