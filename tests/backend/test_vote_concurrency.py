@@ -129,3 +129,12 @@ def test_the_benchmark_plays_one_browser_per_voter(
     finally:
         db.dispose()
     assert voters == run["voter_sessions"] + 1 and votes == run["acks"]
+
+
+def test_the_benchmarks_voters_watch_a_clip_unless_told_not_to(capsys) -> None:
+    assert bench.DEFAULT_THINK_S > 0  # the default is a person, `--think-s 0` the capacity
+    for bad in ("-1", "61"):
+        with pytest.raises(SystemExit) as stop:
+            bench.main(["--think-s", bad, "--seconds", "60"])
+        assert stop.value.code == 2
+        assert "--think-s" in capsys.readouterr().err
