@@ -54,6 +54,13 @@ def register(subparsers: Any) -> None:
         "sample the mixture policy",
     )
     p.add_argument("--seed", type=int, default=0, help="seed of the starts and the sampling")
+    p.add_argument(
+        "--std-scale",
+        type=float,
+        default=1.0,
+        help="stochastic driving (and the scorecard's): sample with the policy's standard "
+        "deviations times this (default 1: as learned)",
+    )
     add_place_flags(p, default="the checkpoint's, the checkpoint's")
     p.add_argument("--json", action="store_true", help="print one JSON object (the result)")
     p.add_argument(
@@ -113,7 +120,8 @@ def handle(args: argparse.Namespace) -> int:
         ev = evaluate_checkpoint(ckpt, args.rounds, args.mode, args.seed, **place_kwargs(args),
                                  scorecard=with_card, progress=bars,
                                  random_starts=args.random_starts,
-                                 human_band=args.human_band)  # fmt: skip
+                                 human_band=args.human_band,
+                                 std_scale=args.std_scale)  # fmt: skip
     finally:
         bars.close()
     result = ev.result
@@ -132,11 +140,13 @@ def handle(args: argparse.Namespace) -> int:
         print(json.dumps(json_safe({"mode": args.mode, "rounds": args.rounds, "track": ev.track,
                                     "layout": ev.layout, "layout_seed": ev.layout_seed,
                                     "random_starts": args.random_starts,
+                                    "std_scale": args.std_scale,
                                     "band_source": result.band.get("source"), **s})))  # fmt: skip
         return 0
     starts = "random starts" if args.random_starts else "from the start line"
-    print(f"{ckpt}: {args.rounds} rounds, {args.mode}, {starts}, on {ev.track}/{ev.layout}"
-          f" (layout seed {ev.layout_seed})")  # fmt: skip
+    noise = f" (std x {args.std_scale:g})" if args.std_scale != 1.0 else ""
+    print(f"{ckpt}: {args.rounds} rounds, {args.mode}{noise}, {starts}, on {ev.track}/"
+          f"{ev.layout} (layout seed {ev.layout_seed})")  # fmt: skip
     print(f"  human band        {result.band.get('source')}")
     print(f"  rounds completed  {s['rounds_completed']}")
     print(f"  collisions        {s['collisions']}   (all ends: {s['end_reasons']})")

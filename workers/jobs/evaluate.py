@@ -106,7 +106,7 @@ def run(params: EvaluateParams, ctx: Any) -> dict[str, Any]:
         ck_path, params.rounds, params.mode, params.seed,
         track=params.track, layout=params.layout, layout_seed=params.layout_seed,
         random_starts=params.random_starts, scorecard=params.scorecard,
-        human_band=params.human_band,
+        human_band=params.human_band, std_scale=params.std_scale,
         progress=expert_progress,
     )  # fmt: skip
     ctx.check_stop()

@@ -166,6 +166,13 @@ class EvaluateParams(JobParams):
         description="also drive the other mode and rank both among the reference drivers "
         "(synthetic); minutes the first time per road, then cached",
     )
+    std_scale: float = Field(
+        1.0,
+        gt=0,
+        le=100,
+        description="stochastic driving (and the scorecard's): sample with the policy's "
+        "standard deviations times this (1: as learned)",
+    )
 
     @field_validator("track")
     @classmethod

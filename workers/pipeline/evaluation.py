@@ -16,6 +16,7 @@ station of the right lane at the expert's mean speed there.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -242,19 +243,21 @@ def evaluate_policy(
     seed: int = 0,
     fit_gp: bool = True,
     random_starts: bool = False,
+    std_scale: float = 1.0,
 ) -> EvalResult:
     """Drive `rounds` rounds with the policy (`workers.rl.evaluate.drive`) and measure.
 
     A GP of the agent is only comparable along the whole lap when it drove whole rounds
     (a fit extrapolates over stations it never reached), so it is fitted from two
     completed rounds on. `random_starts`: every attempt starts at a `random_start`.
+    `std_scale`: stochastic driving with the policy's standard deviations times it.
     """
     from workers.pipeline.barricades import barricade_outcomes
     from workers.rl.evaluate import drive
 
     policy.eval()
     recorder = _RecordingEnv(env, band if random_starts else None)
-    trace, attempt, reasons, done = drive(policy, recorder, rounds, mode, seed)
+    trace, attempt, reasons, done = drive(policy, recorder, rounds, mode, seed, std_scale=std_scale)
     # An attempt that stopped because the rounds were done ends as "rounds_completed".
     ends = [e or "rounds_completed" for e in recorder.ends]
     rows: list[dict[str, Any]] = []
@@ -330,6 +333,7 @@ def evaluate_checkpoint(
     progress: Any = None,
     random_starts: bool = False,
     human_band: bool = True,
+    std_scale: float = 1.0,
 ) -> CheckpointEvaluation:
     """Load a checkpoint and drive it `rounds` rounds on any road (default: the road its
     expert drove, `expert_road`).
@@ -340,6 +344,8 @@ def evaluate_checkpoint(
     `random_starts`: every attempt starts at a random place (`random_start`).
     `human_band=False`: no band on another road (no expert driven; the band measures are
     NaN, collisions and barricades are counted as always).
+    `std_scale`: stochastic driving (either mode's, with the scorecard) samples with the
+    policy's standard deviations times it (1: as learned).
     `scorecard`: also drive the other mode and rank both among the reference drivers
     (`workers.pipeline.scorecard`; the references are driven once per track, layout and
     expert seed and cached under `cache_dir`, minutes the first time)."""
@@ -350,6 +356,8 @@ def evaluate_checkpoint(
         raise UserError("rounds must be at least 1, e.g. --rounds 7")
     if mode not in MODES:
         raise UserError("mode must be 'deterministic' or 'stochastic'")
+    if not (std_scale > 0 and math.isfinite(std_scale)):
+        raise UserError(f"std_scale must be a positive number (1: as learned), not {std_scale}")
     if track is not None:
         sim.get_track(track)  # an unknown name: one line naming the tracks
     if layout is not None and layout not in sim.LAYOUTS:
@@ -382,12 +390,16 @@ def evaluate_checkpoint(
     env = evaluation_env(track, layout, layout_seed, rounds,
                          getattr(config, "sensor_range_m", None),
                          getattr(config, "lookahead_features", False))  # fmt: skip
-    result = evaluate_policy(policy, env, band, rounds, mode, seed, fit_gp, random_starts)
+    result = evaluate_policy(
+        policy, env, band, rounds, mode, seed, fit_gp, random_starts, std_scale
+    )
     if scorecard:
         from workers.pipeline.scorecard import evaluation_scorecard
 
         other = "stochastic" if mode == "deterministic" else "deterministic"
-        second = evaluate_policy(policy, env, band, rounds, other, seed, False, random_starts)
+        second = evaluate_policy(
+            policy, env, band, rounds, other, seed, False, random_starts, std_scale
+        )
         result.scorecard_flat, result.scorecard = evaluation_scorecard(
             [(f"agent ({mode})", result), (f"agent ({other})", second)],
             track, layout, layout_seed, expert_seed=config.expert_seed,

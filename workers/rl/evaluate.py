@@ -19,15 +19,20 @@ TRACE_KEYS = ("s", "station_in_lap", "D", "V", "steering", "torque", "x", "y", "
 
 
 def policy_action(
-    policy: MDNActorCritic, obs: np.ndarray, mode: Mode, generator: torch.Generator
+    policy: MDNActorCritic,
+    obs: np.ndarray,
+    mode: Mode,
+    generator: torch.Generator,
+    std_scale: float = 1.0,
 ) -> np.ndarray:
-    """Clipped env actions (n, 2). Deterministic: the mean of the most probable component."""
+    """Clipped env actions (n, 2). Deterministic: the mean of the most probable component;
+    stochastic: a sample, with every component's standard deviation times `std_scale`."""
     with torch.no_grad():
         params = policy.mixture(torch.from_numpy(np.asarray(obs, dtype=np.float32)))
         if mode == "deterministic":
             a = mixture.mode_action(params)
         else:
-            a = mixture.sample(params, generator)
+            a = mixture.sample(params, generator, std_scale)
     return np.clip(a.numpy(), -1.0, 1.0)
 
 
@@ -39,9 +44,12 @@ def drive(
     seed: int = 0,
     max_attempts: int | None = None,
     start: dict[str, float] | None = None,
+    *,
+    std_scale: float = 1.0,
 ) -> tuple[dict[str, np.ndarray], np.ndarray, dict[str, int], int]:
     """Drive one car until `rounds` rounds are done; a crash ends that attempt and the next
     one starts again from the start (at most `max_attempts`, default `rounds`).
+    `std_scale`: stochastic driving with the policy's standard deviations scaled.
 
     `env` is a one-car BatchedDrivingEnv with max_rounds >= rounds and autoreset disabled.
     Returns the per-step trace, the attempt index of each step, end reasons, rounds done.
@@ -51,7 +59,7 @@ def drive(
     # far more in synchronisation than the pass itself.
     torch.set_num_threads(1)
     try:
-        return _drive(policy, env, rounds, mode, seed, max_attempts, start)
+        return _drive(policy, env, rounds, mode, seed, max_attempts, start, std_scale)
     finally:
         torch.set_num_threads(threads)
 
@@ -64,6 +72,7 @@ def _drive(
     seed: int,
     max_attempts: int | None,
     start: dict[str, float] | None,
+    std_scale: float,
 ) -> tuple[dict[str, np.ndarray], np.ndarray, dict[str, int], int]:
     gen = torch.Generator().manual_seed(seed)
     attempts = max_attempts or rounds
@@ -77,7 +86,7 @@ def _drive(
         opts = {"reset_mask": np.ones(1, dtype=bool), **(start or {})}
         obs, _ = env.reset(seed=seed + k, options=opts)
         while True:
-            obs, _, term, trunc, info = env.step(policy_action(policy, obs, mode, gen))
+            obs, _, term, trunc, info = env.step(policy_action(policy, obs, mode, gen, std_scale))
             rc = int(np.asarray(info["rounds_completed"])[0])
             if done_rounds + rc < rounds or bool(term[0]):
                 # The step that completes the last round lands just past the start line:
