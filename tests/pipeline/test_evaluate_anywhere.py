@@ -87,7 +87,8 @@ def test_the_checkpoints_own_road_keeps_its_band(
     assert ev.result == "measured" and no_expert_driving == []
     assert seen["band"]["source"] == "checkpoint" and "human_gp" in seen["band"]
     assert (seen["track"], seen["layout"]) == ("paper", "paper17")
-    assert seen["args"][-1] is True  # random_starts reached the drive
+    # rounds, mode, seed, fit_gp, random_starts, std_scale: both reached the drive
+    assert seen["args"][-2:] == (True, 1.0)
     # Another layout on the same track is another road: its own expert's band.
     evaluate_checkpoint(PRETRAINED, 1, layout="clusters", layout_seed=2, fit_gp=False)
     assert no_expert_driving == [("paper", "clusters", 2)]

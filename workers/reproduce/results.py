@@ -24,6 +24,8 @@ TRACE_KEYS = ("station_in_lap", "D", "V", "round")
 RESULTS_FILE = "results.json"
 TRACES_FILE = "traces.npz"
 BAND_KEYS = ("s_m", "D_mean", "D_std", "V_mean", "V_std")
+# The fields that name a drive, shared by EvalSpec and EvalOutcome.
+DRIVE_FIELDS = ("id", "training", "mode", "stage", "track", "layout", "layout_seed")
 
 
 @dataclass
@@ -64,9 +66,6 @@ class EvalOutcome:
 def drive_fields(spec: EvalSpec) -> dict[str, Any]:
     """The EvalOutcome fields that name a drive: its EvalSpec's."""
     return {k: getattr(spec, k) for k in DRIVE_FIELDS}
-
-
-DRIVE_FIELDS = ("id", "training", "mode", "stage", "track", "layout", "layout_seed")
 
 
 @dataclass
