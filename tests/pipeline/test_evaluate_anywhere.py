@@ -78,8 +78,8 @@ def test_the_checkpoints_own_road_keeps_its_band(
 
     seen: dict[str, Any] = {}
 
-    def fake_policy_eval(policy: Any, env: Any, band: dict[str, Any], *args: Any) -> str:
-        seen.update(band=band, track=env.track.name, layout=env.layout.name, args=args)
+    def fake_policy_eval(policy: Any, env: Any, band: dict[str, Any], *args: Any, **kw: Any) -> str:
+        seen.update(band=band, track=env.track.name, layout=env.layout.name, kw=kw)
         return "measured"
 
     monkeypatch.setattr(evaluation, "evaluate_policy", fake_policy_eval)
@@ -87,8 +87,8 @@ def test_the_checkpoints_own_road_keeps_its_band(
     assert ev.result == "measured" and no_expert_driving == []
     assert seen["band"]["source"] == "checkpoint" and "human_gp" in seen["band"]
     assert (seen["track"], seen["layout"]) == ("paper", "paper17")
-    # rounds, mode, seed, fit_gp, random_starts, std_scale: both reached the drive
-    assert seen["args"][-2:] == (True, 1.0)
+    # Both options reached the drive.
+    assert (seen["kw"]["random_starts"], seen["kw"]["std_scale"]) == (True, 1.0)
     # Another layout on the same track is another road: its own expert's band.
     evaluate_checkpoint(PRETRAINED, 1, layout="clusters", layout_seed=2, fit_gp=False)
     assert no_expert_driving == [("paper", "clusters", 2)]

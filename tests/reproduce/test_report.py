@@ -110,6 +110,15 @@ def test_report_files(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     assert "fov-long" in data["skipped"]
     main = {(row["variant"], row["mode"]): row for row in data["tables"]["main"]}
     assert main[("deterministic", "deterministic")]["speed_bias_kmh"]["n"] == 2
+    md = (tmp_path / "report.md").read_text()
+    assert "Synthetic data" in md and "drivelab reproduce --profile quick --out X" in md
+    for c in data["claims"]:  # every claim is a row, with its number or why there is none
+        row = next(line for line in md.splitlines() if line.startswith(f"| `{c['id']}`"))
+        assert (c["text"] if c["status"] == "measured" else c["status"]) in row
+    bias = main[("deterministic", "deterministic")]["speed_bias_kmh"]
+    det_row = next(line for line in md.splitlines() if line.startswith("| deterministic | det"))
+    assert f"{bias['mean']:+.2f} km/h" in det_row
+    assert "`fov-long`:" in md  # not run, and why
 
 
 def test_figures_of_the_paper(tmp_path: Path) -> None:

@@ -68,7 +68,7 @@ def test_a_given_checkpoint_must_be_the_training_it_replaces(tmp_path: Path) -> 
     assert (out.checkpoint, out.steps, out.seconds) == (str(good), 870_000, 1686.0)
     assert COMMAND in out.source and "387a21d" in out.source and out.error is None
     with pytest.raises(UserError, match=r"no such training; choose from .*deterministic-s1"):
-        given_trainings(plan, {"abl-gaussian-s1": good})
+        given_trainings(plan, {"abl-gaussian-s3": good})
     with pytest.raises(UserError, match=r"reward mode 'stochastic', the study needs "
                                         r"'deterministic'.*policy 'mdn'"):  # fmt: skip
         given_trainings(plan, {"deterministic-s2": good})
@@ -90,7 +90,7 @@ def test_given_trainings_are_not_trained_again(tmp_path: Path, monkeypatch) -> N
     monkeypatch.setattr(ex, "train_one", lambda spec, bar: trained.append(spec.id) or None)
     results = StudyResults(plan.profile.to_dict(), plan.to_dict(), "local")
     ex.train_all(results)
-    assert "stochastic-s2" not in trained and len(trained) == 11  # the other eleven trained
+    assert "stochastic-s2" not in trained and len(trained) == 17  # the other 17 trained
     assert results.trainings["stochastic-s2"] is given["stochastic-s2"]
     assert any("given (--trained)" in n and COMMAND in n for n in results.notes)
 

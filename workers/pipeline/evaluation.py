@@ -240,6 +240,7 @@ def evaluate_policy(
     band: dict[str, Any],
     rounds: int = EVAL_ROUNDS,
     mode: Mode = "deterministic",
+    *,
     seed: int = 0,
     fit_gp: bool = True,
     random_starts: bool = False,
@@ -390,16 +391,14 @@ def evaluate_checkpoint(
     env = evaluation_env(track, layout, layout_seed, rounds,
                          getattr(config, "sensor_range_m", None),
                          getattr(config, "lookahead_features", False))  # fmt: skip
-    result = evaluate_policy(
-        policy, env, band, rounds, mode, seed, fit_gp, random_starts, std_scale
-    )
+    result = evaluate_policy(policy, env, band, rounds, mode, seed=seed, fit_gp=fit_gp,
+                             random_starts=random_starts, std_scale=std_scale)  # fmt: skip
     if scorecard:
         from workers.pipeline.scorecard import evaluation_scorecard
 
         other = "stochastic" if mode == "deterministic" else "deterministic"
-        second = evaluate_policy(
-            policy, env, band, rounds, other, seed, False, random_starts, std_scale
-        )
+        second = evaluate_policy(policy, env, band, rounds, other, seed=seed, fit_gp=False,
+                                 random_starts=random_starts, std_scale=std_scale)  # fmt: skip
         result.scorecard_flat, result.scorecard = evaluation_scorecard(
             [(f"agent ({mode})", result), (f"agent ({other})", second)],
             track, layout, layout_seed, expert_seed=config.expert_seed,

@@ -122,8 +122,9 @@ COMPARE = Profile(
         "stochastic reward + mixture, 3 seeds each, 7 rounds on the training road, then "
         "gen314 with the three distributions x 3 layout seeds (barricades only, 1 round); "
         "the field-of-view test (a 600 m sensor, and the look-ahead features, each with "
-        "the stochastic reward + mixture and the same 3 seeds); no ablation or layout-pool "
-        "trainings"
+        "the stochastic reward + mixture and the same 3 seeds); the ablations (single "
+        "Gaussian, fixed batch, no RSI: stochastic reward, seeds 1-2, against the mixture's "
+        "same seeds); no layout-pool training"
     ),
     demo_participants=4,
     demo_rounds=8,
@@ -132,7 +133,7 @@ COMPARE = Profile(
     total_steps=1_000_000,  # about the benchmark's 28 minutes here
     num_envs=16,
     seeds=(1, 2, 3),
-    ablation_seeds=(),
+    ablation_seeds=(1, 2),
     fov_seeds=(1, 2, 3),
     generalization_seeds=(),
     eval_rounds=PAPER_EVAL_ROUNDS,

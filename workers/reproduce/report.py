@@ -1,5 +1,6 @@
 """The study's report: DIR/report.html (self-contained: its PNGs lie beside it),
-DIR/report.json (the claims, the tables, the timings), DIR/*.png.
+DIR/report.json (the claims, the tables, the timings), DIR/report.md (the summary that the
+README quotes: `workers/reproduce/summary.py`), DIR/*.png.
 
 The paper's figures are not available as images: each of ours stands beside a description
 of the paper's. Every number comes from the `StudyResults` of the run that made it;
@@ -20,6 +21,7 @@ from workers.reproduce.figures import all_figures
 from workers.reproduce.plan import ABLATIONS, GROUPS, MODES
 from workers.reproduce.results import StudyResults
 from workers.reproduce.stats import fmt_interval, seed_interval
+from workers.reproduce.summary import REPORT_MD, render_markdown
 
 REPORT_HTML, REPORT_JSON = "report.html", "report.json"
 TABLE_KEYS: tuple[tuple[str, str, str], ...] = (
@@ -195,6 +197,7 @@ def write_report(
     doc = json_safe(doc)
     (out / REPORT_JSON).write_text(json.dumps(doc, indent=1))
     (out / REPORT_HTML).write_text(render_html(doc))
+    (out / REPORT_MD).write_text(render_markdown(doc))
     return doc
 
 

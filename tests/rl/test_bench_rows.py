@@ -1,0 +1,71 @@
+"""The README's per-seed benchmark rows come from the committed benchmark files."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from workers.rl import bench_rows
+
+REPO = Path(__file__).resolve().parents[2]
+PRETRAINED = REPO / "workers" / "rl" / "pretrained"
+# (label in the README, committed benchmark folder)
+COMMITTED = (
+    ("stochastic reward + mixture", "bench_two_stage_shaped_3seeds_2026-12-16"),
+    ("600 m sensor", "bench_fov_long_3seeds_2026-12-16"),
+    ("look-ahead features", "bench_fov_lookahead_3seeds_2026-12-16"),
+)
+
+
+@pytest.mark.parametrize(("label", "folder"), COMMITTED)
+def test_the_readme_rows_are_the_committed_runs(label: str, folder: str) -> None:
+    readme = (REPO / "README.md").read_text()
+    rows = bench_rows.rows(label, PRETRAINED / folder)
+    assert len(rows) == 6  # 3 seeds x 2 modes
+    for row in rows:
+        assert row in readme, row
+
+
+def _run(folder: Path, seed: int, switch: float | None) -> None:
+    folder.mkdir(parents=True)
+    bench = {"minutes": 28.04, "env_steps": 720_000, "meta": {"seed": str(seed)},
+             "stage_switch": None if switch is None else {"minutes": switch}}  # fmt: skip
+    agent = {"kind": "agent", "rounds_completed": 7, "collisions": 0, "D_in_band_hetero": 0.5,
+             "V_in_band_hetero": 0.25, "speed_bias_kmh": -1.26, "D_var_ratio_median": 0.3,
+             "V_var_ratio_median": 1.0, "c2st_accuracy": 1.0, "score": 0.4321,
+             "rank": 6}  # fmt: skip
+    card = [
+        {"driver": "participant-1 (held-out session)", "kind": "expert-heldout"},
+        {**agent, "driver": "agent (deterministic)", "rank": 7},
+        {**agent, "driver": "agent (stochastic)"},
+    ]
+    (folder / "bench.json").write_text(json.dumps(bench))
+    (folder / "scorecard.json").write_text(json.dumps(card))
+
+
+def test_rows_of_a_seeds_folder_in_seed_order(tmp_path: Path, capsys) -> None:
+    _run(tmp_path / "b" / "seed-10", 10, None)
+    _run(tmp_path / "b" / "seed-2", 2, 18.5)
+    assert bench_rows.main(["x", str(tmp_path / "b")]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[0] == bench_rows.HEADER and lines[1].count("---") == 15
+    assert lines[2] == (
+        "| x, seed 2 | stochastic | 28.0 | 0.72 M | 18.50 | 7 | 0 | 50.0 % | 25.0 % | -1.3 "
+        "| 0.30 | 1.00 | 100.0 % | 0.432 | 6 |"
+    )
+    assert lines[3].startswith("| x, seed 2 | deterministic |") and lines[3].endswith("| 7 |")
+    assert lines[4].startswith("| x, seed 10 | stochastic | 28.0 | 0.72 M | — |")
+
+
+def test_bad_folders_are_one_line(tmp_path: Path, capsys) -> None:
+    assert bench_rows.main(["x", str(tmp_path)]) == 2
+    assert "no bench.json" in capsys.readouterr().err
+    _run(tmp_path / "r", 1, None)
+    (tmp_path / "r" / "scorecard.json").unlink()
+    assert bench_rows.main(["x", str(tmp_path / "r")]) == 2
+    assert "--no-scorecard" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        bench_rows.main(["only-a-label"])
+    assert "LABEL DIR" in capsys.readouterr().err

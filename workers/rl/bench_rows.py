@@ -1,0 +1,113 @@
+"""The README's per-seed benchmark rows, from the folders that `python -m workers.rl.bench`
+wrote (bench.json and scorecard.json of each run):
+
+    python -m workers.rl.bench_rows "single Gaussian" out/bench17gauss "no RSI" out/bench17rsi1
+
+A folder is one run (bench.json in it) or a `--seeds N` run (seed-K/ folders). Each run
+gives two rows, its agent's stochastic and deterministic driving as its scorecard ranked
+them. Reads files only: no torch.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+HEADER = (
+    "| run | mode | min | env steps | second stage at (min) | rounds of 7 | collisions | "
+    "D hetero band | V hetero band | V bias km/h | D var ratio | V var ratio | judge | score | "
+    "rank of 9 |"
+)
+MODES = ("stochastic", "deterministic")
+
+
+def run_folders(folder: Path) -> list[Path]:
+    """The runs in a benchmark folder: itself, or its seed-K/ folders in seed order."""
+    if (folder / "bench.json").is_file():
+        return [folder]
+    seeds = [p for p in folder.glob("seed-*") if (p / "bench.json").is_file()]
+    return sorted(seeds, key=lambda p: int(p.name.split("-", 1)[1]))
+
+
+def run_seed(run: Path, bench: dict[str, Any]) -> int | None:
+    meta = bench.get("meta") or {}
+    seed = meta.get("seed")
+    if seed is None and run.name.startswith("seed-"):
+        seed = run.name.split("-", 1)[1]
+    return None if seed is None else int(seed)
+
+
+def agent_row(card: list[dict[str, Any]], mode: str) -> dict[str, Any]:
+    for row in card:
+        if row["kind"] == "agent" and row["driver"].endswith(f"({mode})"):
+            return row
+    raise ValueError(f"no agent ({mode}) row in the scorecard")
+
+
+def rows(label: str, folder: Path) -> list[str]:
+    runs = run_folders(folder)
+    if not runs:
+        raise ValueError(f"{folder}: no bench.json in it or in its seed-K/ folders")
+    out = []
+    for run in runs:
+        bench = json.loads((run / "bench.json").read_text())
+        card_file = run / "scorecard.json"
+        if not card_file.is_file():
+            raise ValueError(f"{card_file} is missing: the run had --no-scorecard")
+        card = json.loads(card_file.read_text())
+        seed = run_seed(run, bench)
+        name = label if seed is None else f"{label}, seed {seed}"
+        switch = (bench.get("stage_switch") or {}).get("minutes")
+        for mode in MODES:
+            r = agent_row(card, mode)
+            cells = [
+                name,
+                mode,
+                f"{bench['minutes']:.1f}",
+                f"{bench['env_steps'] / 1e6:.2f} M",
+                "—" if switch is None else f"{switch:.2f}",
+                r["rounds_completed"],
+                r["collisions"],
+                f"{100 * r['D_in_band_hetero']:.1f} %",
+                f"{100 * r['V_in_band_hetero']:.1f} %",
+                f"{r['speed_bias_kmh']:+.1f}",
+                f"{r['D_var_ratio_median']:.2f}",
+                f"{r['V_var_ratio_median']:.2f}",
+                f"{100 * r['c2st_accuracy']:.1f} %",
+                f"{r['score']:.3f}",
+                r["rank"],
+            ]
+            out.append("| " + " | ".join(str(c) for c in cells) + " |")
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(
+        prog="python -m workers.rl.bench_rows",
+        description="Print the README's per-seed rows (Markdown) of benchmark folders.",
+    )
+    p.add_argument("pairs", nargs="+", metavar="LABEL DIR", help="a label and a bench folder")
+    p.add_argument("--no-header", action="store_true", help="rows only")
+    args = p.parse_args(argv)
+    if len(args.pairs) % 2:
+        p.error("give LABEL DIR pairs, e.g. 'single Gaussian' out/bench17gauss")
+    lines = [] if args.no_header else [HEADER, "|" + "---|" * HEADER.count(" | ") + "---|"]
+    for label, folder in zip(args.pairs[::2], args.pairs[1::2], strict=True):
+        try:
+            lines += rows(label, Path(folder))
+        except KeyError as exc:
+            where = "its bench.json or scorecard.json (written by python -m workers.rl.bench)"
+            print(f"bench_rows: {folder}: no {exc} in {where}", file=sys.stderr)
+            return 2
+        except (OSError, ValueError) as exc:
+            print(f"bench_rows: {exc}", file=sys.stderr)
+            return 2
+    print("\n".join(lines))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
