@@ -21,7 +21,6 @@ from workers.reproduce.figures import all_figures
 from workers.reproduce.plan import ABLATIONS, GROUPS, MODES
 from workers.reproduce.results import StudyResults
 from workers.reproduce.stats import fmt_interval, seed_interval
-from workers.reproduce.summary import REPORT_MD, render_markdown
 
 REPORT_HTML, REPORT_JSON = "report.html", "report.json"
 TABLE_KEYS: tuple[tuple[str, str, str], ...] = (
@@ -197,6 +196,8 @@ def write_report(
     doc = json_safe(doc)
     (out / REPORT_JSON).write_text(json.dumps(doc, indent=1))
     (out / REPORT_HTML).write_text(render_html(doc))
+    from workers.reproduce.summary import REPORT_MD, render_markdown  # it reads TABLE_KEYS
+
     (out / REPORT_MD).write_text(render_markdown(doc))
     return doc
 

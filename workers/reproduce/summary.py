@@ -9,20 +9,15 @@ from __future__ import annotations
 
 from typing import Any
 
+from workers.reproduce.report import TABLE_KEYS
 from workers.reproduce.stats import fmt_interval
 
 REPORT_MD = "report.md"
-# (key, column, unit) of the per-variant tables: the paper's measures (the benchmark's
-# scorecard measures are in its own files).
-MD_KEYS: tuple[tuple[str, str, str], ...] = (
-    ("rounds_completed", "rounds", ""),
-    ("collisions", "collisions", ""),
-    ("D_in_band", "D in band", "%"),
-    ("V_in_band", "V in band", "%"),
-    ("speed_bias_kmh", "speed bias", "km/h"),
-    ("D_var_ratio_median", "D var ratio", ""),
-    ("V_var_ratio_median", "V var ratio", ""),
-)
+# The per-variant tables' columns here: the paper's measures (the report's TABLE_KEYS has
+# the scorecard's too, which the compare profile does not measure).
+MD_COLUMNS = ("rounds_completed", "collisions", "D_in_band", "V_in_band", "speed_bias_kmh",
+              "D_var_ratio_median", "V_var_ratio_median")  # fmt: skip
+MD_KEYS = tuple(k for k in TABLE_KEYS if k[0] in MD_COLUMNS)
 AGREES = {True: "yes", False: "no", None: "—"}
 SETTLED = {True: "yes", False: "no (all of it disagrees)", None: "no (spans both sides)"}
 
