@@ -16,6 +16,9 @@ COMMITTED = (
     ("stochastic reward + mixture", "bench_two_stage_shaped_3seeds_2026-12-16"),
     ("600 m sensor", "bench_fov_long_3seeds_2026-12-16"),
     ("look-ahead features", "bench_fov_lookahead_3seeds_2026-12-16"),
+    ("single Gaussian", "bench_ablations_2026-12-17/single_gaussian"),
+    ("fixed batch", "bench_ablations_2026-12-17/fixed_batch"),
+    ("no RSI", "bench_ablations_2026-12-17/no_rsi"),
 )
 
 
@@ -23,7 +26,7 @@ COMMITTED = (
 def test_the_readme_rows_are_the_committed_runs(label: str, folder: str) -> None:
     readme = (REPO / "README.md").read_text()
     rows = bench_rows.rows(label, PRETRAINED / folder)
-    assert len(rows) == 6  # 3 seeds x 2 modes
+    assert len(rows) in (4, 6)  # 2 or 3 seeds x 2 modes
     for row in rows:
         assert row in readme, row
 
