@@ -61,6 +61,11 @@ def test_a_claim_is_shown_only_when_its_whole_interval_agrees() -> None:
     assert shown(below, seed_interval([-40.0, 2.0, -1.0])) is None  # spans 0
     assert shown(below, seed_interval([-1.0])) is None  # one seed: no interval
     assert shown(None, seed_interval([-3.0, -2.0])) is None
+    # A claim of a band (|x| < 2): both ends outside it, the middle inside, is not settled.
+    similar = lambda x: abs(x) < 2.0  # noqa: E731
+    assert shown(similar, seed_interval([1.5, 3.4])) is None  # +2.44 [-9.33, +14.21]
+    assert shown(similar, seed_interval([0.5, 1.0, 0.7])) is True
+    assert shown(similar, seed_interval([5.0, 6.0, 7.0])) is False
     r = fake_results(seeds=(1, 2))
     claims = {c["id"]: c for c in evaluate_claims(r, "x", skipped_groups(r))}
     assert all("shown" in c for c in claims.values())

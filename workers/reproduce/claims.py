@@ -69,6 +69,8 @@ def difference(
     return per_seed
 
 
+# Points of an interval at which a claim's test is read (`shown`): its ends and between.
+SHOWN_GRID = 1001
 LOG_DISTANCE_CAP = 10.0  # |log2 variance ratio| at most: a ratio of 2^-10 or 2^10
 
 
@@ -389,8 +391,10 @@ def shown(test: Callable[[float], bool] | None, iv: dict[str, Any]) -> bool | No
     (one seed). `supports` reads the mean alone."""
     if test is None or iv.get("low") is None or iv.get("high") is None:
         return None
-    low, high = bool(test(iv["low"])), bool(test(iv["high"]))
-    return low if low == high else None
+    # The whole interval, not its ends: a claim such as |x| < 2 can hold inside an
+    # interval whose two ends both fail it.
+    verdicts = {bool(test(float(x))) for x in np.linspace(iv["low"], iv["high"], SHOWN_GRID)}
+    return verdicts.pop() if len(verdicts) == 1 else None
 
 
 def group_of(e: EvalOutcome) -> str:
