@@ -13,6 +13,9 @@ PIP := .venv/bin/pip
 # The pages' libraries (uPlot, three.js), pinned by the lock file and served by the API.
 web/node_modules/.installed: web/package.json web/package-lock.json
 	cd web && npm ci --no-audit --no-fund --loglevel=error
+	# three.js's example loaders and physics wrappers fetch their code from CDNs; no page
+	# uses them (the API serves only three/build), so they are not kept.
+	rm -rf web/node_modules/three/examples/jsm/libs web/node_modules/three/examples/jsm/physics
 	touch web/node_modules/.installed
 
 system:
