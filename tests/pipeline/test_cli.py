@@ -43,7 +43,9 @@ def test_training_flags_come_from_the_training_config() -> None:
     assert {f"cfg_{name}" for name in fields} <= dests
     args = build_parser().parse_args(
         ["train", "--steps", "64", "--no-rsi", "--hidden-sizes", "8", "8", "--target-kl", "none",
-         "--rsi-speed-kmh", "40", "50", "--mode", "deterministic"]
+         "--rsi-speed-kmh", "40", "50", "--mode", "deterministic",
+         "--layout-pool", "paper17,alternating", "--layout-pool-weights", "1,3",
+         "--rsi-speed-mode", "expert"]
     )  # fmt: skip
     from workers.cli.train import config_from_args
 
@@ -51,6 +53,10 @@ def test_training_flags_come_from_the_training_config() -> None:
     assert cfg.total_steps == 64 and cfg.rsi is False and cfg.hidden_sizes == (8, 8)
     assert cfg.target_kl is None and cfg.rsi_speed_kmh == (40.0, 50.0)
     assert cfg.reward.mode == "deterministic"
+    assert cfg.layout_pool == ["paper17", "alternating"] and cfg.layout_pool_weights == [1.0, 3.0]
+    assert cfg.rsi_speed_mode == "expert"
+    with pytest.raises(SystemExit):  # argparse's one-line message, not a traceback
+        build_parser().parse_args(["train", "--layout-pool-weights", "1,x"])
     assert cfg.learning_rate == TrainConfig().learning_rate  # not given: the config's own
 
 

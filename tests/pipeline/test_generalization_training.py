@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 import workers.sim as sim
+from workers.errors import UserError
 from workers.pipeline.expert import Expert
 from workers.pipeline.training import POOL_FILE, pool_roads, setup_training
 from workers.rewards.config import PAPER_C1_PER_M
@@ -69,6 +70,40 @@ def test_the_pool_is_none_without_pools_and_a_bank_with_them() -> None:
     assert roads[0] == Road("paper", "paper17") and weights[0] == pytest.approx(0.5)
     assert [r.layout_seed for r in roads[1:]] == [1000, 1001, 1002]  # unseen by evaluation
     assert weights[1] == pytest.approx(0.5 / 3)
+
+
+def test_layout_weights_set_each_layouts_share_of_the_bank() -> None:
+    config = TrainConfig(
+        track_pool=["paper", "gen314"], layout_pool=["paper17", "alternating", "gaussian"],
+        layout_pool_weights=[1, 2, 1], layout_bank_seeds=2,
+    )  # fmt: skip
+    roads, weights = pool_roads(config)
+    share: dict[str, float] = {}
+    for road, w in zip(roads, weights, strict=True):
+        share[road.layout] = share.get(road.layout, 0.0) + w
+    assert share == pytest.approx({"paper17": 0.25, "alternating": 0.5, "gaussian": 0.25})
+    assert np.isclose(sum(weights), 1.0)
+    with pytest.raises(UserError, match="one weight per layout"):
+        TrainConfig(layout_pool=["paper17", "gaussian"], layout_pool_weights=[1.0])
+    with pytest.raises(UserError, match="one weight per layout"):
+        TrainConfig(layout_pool_weights=[1.0])  # no pool to weigh
+    with pytest.raises(UserError, match="positive"):
+        TrainConfig(layout_pool=["paper17", "gaussian"], layout_pool_weights=[1.0, 0.0])
+    with pytest.raises(UserError, match="rsi_speed_mode"):
+        TrainConfig(rsi_speed_mode="fast")  # type: ignore[arg-type]
+
+
+def test_expert_speed_starts_come_from_each_roads_expert(tmp_path: Path) -> None:
+    trainer = trainer_for(tiny_config(rsi_speed_mode="expert"), tmp_path / "run")
+    starts = trainer.rsi.sample(400, np.random.default_rng(0))
+    for r, road in enumerate(trainer.env.roads):
+        _, v, _ = EXPERTS[road]
+        speeds = starts["speed_kmh"][starts["road"] == r]
+        assert speeds.size and speeds.min() >= 0.85 * v - 1e-9 and speeds.max() <= 1.15 * v + 1e-9
+    # the shared experts keep their own (uniform) starts: the run's setting is on a copy
+    assert hand_expert(Road("paper", "paper17")).rsi.speed_mode == "uniform"
+    home = trainer_for(tiny_config(), tmp_path / "run2").rsi.samplers[0]
+    assert home.speed_mode == "uniform"
 
 
 @pytest.mark.parametrize("mode", ["deterministic", "stochastic"])

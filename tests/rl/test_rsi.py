@@ -34,3 +34,31 @@ def test_samples_come_from_the_expert_and_speed_is_uniform() -> None:
 def test_rsi_refuses_empty_input() -> None:
     with pytest.raises(ValueError, match="non-practice"):
         ReferenceStateSampler.from_drives([_drive(0.0, practice=True)], 100.0)
+
+
+def test_expert_speed_mode_starts_at_the_experts_speed_at_that_station() -> None:
+    # A lap of 100 m on a 1 m grid: the expert drives 20 km/h on its first half, 80 after.
+    stations = np.array([10.0, 30.0, 60.0, 90.0])
+    rsi = ReferenceStateSampler(stations, np.zeros(4), None, (30.0, 90.0), 100.0)
+    speed = np.where(np.arange(100) < 50, 20.0, 80.0)
+    rsi.use_expert_speed(1.0, speed, 100.0)
+    out = rsi.sample(4000, np.random.default_rng(1))
+    slow = out["station_m"] < 50.0
+    assert slow.any() and (~slow).any()
+    v_slow, v_fast = out["speed_kmh"][slow], out["speed_kmh"][~slow]
+    # within ±15 % of the expert's speed there, not U(30, 90)
+    assert v_slow.min() >= 17.0 - 1e-9 and v_slow.max() <= 23.0 + 1e-9
+    assert v_fast.min() >= 68.0 - 1e-9 and v_fast.max() <= 92.0 + 1e-9
+    assert abs(v_slow.mean() - 20.0) < 0.3 and v_slow.std() > 1.0  # jittered, centred
+    with pytest.raises(ValueError, match="speed profile"):
+        rsi.use_expert_speed(0.0, speed, 100.0)
+
+
+def test_uniform_mode_draws_what_it_always_drew() -> None:
+    # The paper's mode must not change the random stream (resumed runs stay bit-identical).
+    rsi = ReferenceStateSampler(np.arange(10.0), np.zeros(10), None, (30.0, 90.0), 100.0)
+    rng = np.random.default_rng(7)
+    out = rsi.sample(8, np.random.default_rng(7))
+    idx = rng.integers(0, 10, size=8)
+    np.testing.assert_array_equal(out["station_m"], np.arange(10.0)[idx])
+    np.testing.assert_array_equal(out["speed_kmh"], rng.uniform(30.0, 90.0, size=8))

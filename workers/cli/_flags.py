@@ -3,7 +3,7 @@
 Every scalar field `name: T = default  # comment` becomes `--name` (underscores as
 hyphens) with T's parser, the comment as its help line and the default shown. Booleans get
 `--name/--no-name`, Literals list their choices, tuples take several values, lists of
-strings one comma-separated value (`--layout-pool paper17,gaussian`). The parsed
+strings or numbers one comma-separated value (`--layout-pool paper17,gaussian`). The parsed
 value is None unless the flag was given, so a resumed run keeps its checkpoint's settings.
 """
 
@@ -67,6 +67,18 @@ def _comma_list(text: str) -> list[str]:
 _comma_list.__name__ = "list"
 
 
+def _comma_floats(text: str) -> list[float]:
+    """`1,3,1` -> [1.0, 3.0, 1.0]."""
+    try:
+        return [float(item) for item in _comma_list(text)]
+    except ValueError:
+        msg = f"{text!r} is not comma-separated numbers, e.g. 1,3,1"
+        raise argparse.ArgumentTypeError(msg) from None
+
+
+_comma_floats.__name__ = "numbers"
+
+
 def add_config_flags(
     parser: argparse.ArgumentParser,
     cls: type,
@@ -114,6 +126,11 @@ def add_config_flags(
             kw["type"] = _none_or(_comma_list) if optional else _comma_list
             kw["metavar"] = "A,B,..."
             shown = "none" if default is None else ",".join(default)
+            kw["help"] = f"{help_text} (comma-separated; default: {shown})"
+        elif origin is list and typing.get_args(tp) == (float,):
+            kw["type"] = _none_or(_comma_floats) if optional else _comma_floats
+            kw["metavar"] = "X,Y,..."
+            shown = "none" if default is None else ",".join(str(v) for v in default)
             kw["help"] = f"{help_text} (comma-separated; default: {shown})"
         else:
             continue

@@ -9,6 +9,7 @@ the training is exactly the one-road training it always was.
 
 from __future__ import annotations
 
+import copy
 import json
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
@@ -64,10 +65,12 @@ def pool_roads(config: TrainConfig) -> tuple[list[Road], list[float]] | None:
         return None
     tracks = config.track_pool or [config.track]
     layouts = config.layout_pool or [config.layout]
+    odds = config.layout_pool_weights or [1.0] * len(layouts)
+    layout_p = [w / sum(odds) for w in odds]
     roads: list[Road] = []
     weights: list[float] = []
     for track in tracks:
-        for layout in layouts:
+        for layout, p_layout in zip(layouts, layout_p, strict=True):
             if layout not in SEEDED_LAYOUTS:
                 seeds: list[int | None] = [None]
             elif config.layout_pool is None:
@@ -76,7 +79,7 @@ def pool_roads(config: TrainConfig) -> tuple[list[Road], list[float]] | None:
                 seeds = [LAYOUT_BANK_SEED0 + k for k in range(config.layout_bank_seeds)]
             for seed in seeds:
                 roads.append(Road(track, layout, seed))
-                weights.append(1.0 / (len(tracks) * len(layouts) * len(seeds)))
+                weights.append(p_layout / (len(tracks) * len(seeds)))
     return roads, weights
 
 
@@ -93,8 +96,19 @@ def bank_expert(road: Road, config: TrainConfig) -> Expert | None:
     meta = cached_meta(road.track, road.layout, road.layout_seed, config.expert_seed)
     if meta is not None and int(meta.get("rounds", MIN_EXPERT_ROUNDS)) < MIN_EXPERT_ROUNDS:
         return None
-    expert.rsi.speed_range_kmh = config.rsi_speed_kmh  # the cache holds the default range
     return expert
+
+
+def rsi_sampler(expert: Expert, config: TrainConfig) -> ReferenceStateSampler:
+    """The expert's start states with the run's start speeds: U(config.rsi_speed_kmh) (a
+    cached expert holds the default range), or the expert's own speed at the start station
+    (`rsi_speed_mode="expert"`). A copy: the expert may be shared (cache, tests)."""
+    rsi = copy.copy(expert.rsi)
+    rsi.speed_range_kmh = config.rsi_speed_kmh
+    if config.rsi_speed_mode == "expert":
+        ref = expert.reference
+        rsi.use_expert_speed(ref.grid_step_m, ref.V_mean, ref.track_length_m)
+    return rsi
 
 
 def pool_experts(
@@ -192,7 +206,7 @@ def pooled_setup(
     (out_dir / POOL_FILE).write_text(json.dumps(record, indent=2))
     rsi = None
     if config.rsi:
-        samplers = [e.rsi for e in used]  # type: ignore[union-attr]
+        samplers = [rsi_sampler(e, config) for e in used]  # type: ignore[arg-type]
         rsi = PooledStartSampler(samplers, w, np.arange(len(roads)))
     return env, rsi
 
@@ -218,7 +232,7 @@ def setup_training(
     if pool_roads(config) is None:
         reward_fn = DrivingReward(expert.reference.paths(config.reward.mode), config.reward)
         env = training_env(config, reward_fn)
-        rsi = expert.rsi if config.rsi else None
+        rsi = rsi_sampler(expert, config) if config.rsi else None
         return Trainer(config, out_dir, env, rsi, human_band(expert), meta)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)

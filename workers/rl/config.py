@@ -7,6 +7,7 @@ from typing import Any, Literal
 
 from workers.errors import UserError
 from workers.rewards.config import RewardConfig
+from workers.rl.rsi import RSI_SPEED_MODES
 from workers.sim.core import DEFAULT_START_SPEED_KMH
 from workers.sim.layouts import LAYOUTS
 from workers.sim.sensor import MAX_SENSOR_RANGE_M, RANGE_M
@@ -52,6 +53,7 @@ class TrainConfig:
     layout_pool: list[str] | None = None  # layouts drawn anew each episode, e.g. paper17,gaussian
     track_pool: list[str] | None = None  # tracks drawn anew each episode, e.g. paper,gen314
     layout_bank_seeds: int = 4  # seeds per generated layout of the pool (1000, 1001, ...)
+    layout_pool_weights: list[float] | None = None  # odds of layout_pool's layouts; None: equal
     max_rounds: int = 2  # truncation: two completed rounds
     sensor_range_m: float = RANGE_M  # the field of view: rays and obstacle features (paper: 300)
     lookahead_features: bool = False  # add curvature and next barricade beyond the sensor (317 in)
@@ -89,6 +91,8 @@ class TrainConfig:
     # reference state initialisation
     rsi: bool = True  # False: the no-RSI ablation (start line, fixed start speed)
     rsi_speed_kmh: tuple[float, float] = START_SPEED_RANGE_KMH
+    # "expert": start at the expert's speed there, not U(rsi_speed_kmh); see workers/rl/rsi.py
+    rsi_speed_mode: Literal["uniform", "expert"] = "uniform"  # start speeds: the paper's, expert's
     start_speed_kmh: float = DEFAULT_START_SPEED_KMH  # start speed without RSI
     # bookkeeping
     checkpoint_every_updates: int = 25  # and all cars start new episodes (exact resume)
@@ -105,6 +109,19 @@ class TrainConfig:
             raise UserError(f"sensor_range_m must be within 10-{MAX_SENSOR_RANGE_M:.0f} m")
         if self.layout_bank_seeds < 1:
             raise UserError("layout_bank_seeds must be at least 1")
+        if self.layout_pool_weights is not None:
+            self.layout_pool_weights = [float(w) for w in self.layout_pool_weights]
+            if self.layout_pool is None or len(self.layout_pool_weights) != len(self.layout_pool):
+                raise UserError(
+                    "layout_pool_weights needs one weight per layout of layout_pool "
+                    f"({self.layout_pool}), e.g. [1, 3, 1, 1]"
+                )
+            if min(self.layout_pool_weights) <= 0.0:
+                raise UserError("layout_pool_weights must all be positive")
+        if self.rsi_speed_mode not in RSI_SPEED_MODES:
+            raise UserError(
+                f"unknown rsi_speed_mode {self.rsi_speed_mode!r}; use one of {RSI_SPEED_MODES}"
+            )
         if self.policy not in ("mdn", "gaussian"):
             raise UserError(f"unknown policy {self.policy!r}; use 'mdn' or 'gaussian'")
         if self.policy == "gaussian":

@@ -4,6 +4,11 @@ Each episode starts at a random sample of an expert drive (its station, track po
 when known, heading relative to the road) with a speed drawn from U(30, 90) km/h, so the
 agent sees every part of the track from the start of training instead of only the start
 line.
+
+On a road where the expert drives far below 90 km/h (the `alternating` layout: a barricade
+every 50 m, the expert at ~36 km/h), a U(30, 90) start mostly puts the car where no
+driver could avoid the next barricade, so the `"expert"` speed mode starts it at the
+expert's mean speed at that station instead, within ±EXPERT_SPEED_JITTER of it.
 """
 
 from __future__ import annotations
@@ -13,7 +18,12 @@ from typing import Any
 
 import numpy as np
 
+from workers.sim.car import MAX_SPEED_KMH
 from workers.sim.start import START_SPEED_RANGE_KMH as DEFAULT_SPEED_RANGE_KMH
+
+RSI_SPEED_MODES = ("uniform", "expert")
+EXPERT_SPEED_JITTER = 0.15  # fraction: an "expert" start is at V_mean(s) x U(0.85, 1.15)
+MIN_START_SPEED_KMH = 5.0
 
 
 class ReferenceStateSampler:
@@ -41,6 +51,28 @@ class ReferenceStateSampler:
         if not 0.0 < lo <= hi:
             raise ValueError("speed_range_kmh must be (low, high) with 0 < low <= high")
         self.speed_range_kmh = (float(lo), float(hi))
+        self.speed_mode = "uniform"
+        self._speed_profile: tuple[np.ndarray, np.ndarray, float] | None = None
+
+    def use_expert_speed(
+        self, grid_step_m: float, speed_kmh: np.ndarray, track_length_m: float
+    ) -> None:
+        """Start at the expert's mean speed (km/h on a grid of `grid_step_m` over a lap of
+        `track_length_m`), jittered, instead of U(speed_range_kmh)."""
+        speed = np.asarray(speed_kmh, dtype=np.float64).ravel()
+        if speed.size < 2 or grid_step_m <= 0.0 or track_length_m <= 0.0:
+            raise ValueError("the expert's speed profile needs a positive step and 2+ values")
+        self._speed_profile = (np.arange(speed.size) * grid_step_m, speed, float(track_length_m))
+        self.speed_mode = "expert"
+
+    def _speeds(self, station_m: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+        n = station_m.size
+        if self._speed_profile is None:
+            return rng.uniform(*self.speed_range_kmh, size=n)
+        grid, speed, period = self._speed_profile
+        mean = np.interp(station_m, grid, speed, period=period)
+        jitter = rng.uniform(1.0 - EXPERT_SPEED_JITTER, 1.0 + EXPERT_SPEED_JITTER, size=n)
+        return np.clip(mean * jitter, MIN_START_SPEED_KMH, MAX_SPEED_KMH)
 
     @classmethod
     def from_drives(
@@ -87,7 +119,7 @@ class ReferenceStateSampler:
         out = {
             "station_m": self.station_m[idx],
             "track_position_m": self.track_position_m[idx],
-            "speed_kmh": rng.uniform(*self.speed_range_kmh, size=n),
+            "speed_kmh": self._speeds(self.station_m[idx], rng),
         }
         if self.heading_rad is not None:
             out["heading_rad"] = self.heading_rad[idx]
