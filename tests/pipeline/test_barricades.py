@@ -10,6 +10,7 @@ import workers.sim as sim
 from workers.pipeline.barricades import (
     CURVATURE_BEFORE_M,
     PASS_MARGIN_M,
+    attempt_outcomes,
     barricade_outcomes,
     by_curvature,
     counts,
@@ -98,6 +99,37 @@ def test_an_other_end_just_before_a_barricade_reached_it_but_neither_passed_nor_
     assert counts(rows)["barricades_total"] == 1
 
 
+def test_an_attempt_that_ends_early_leaves_the_rest_of_its_round_unreached(
+    layout: Layout,
+) -> None:
+    L = layout.track.length_m
+    # Off the road in the 300 m arc after passing two: 2 of 2 met, but 2 of 3 of the road.
+    first = _attempt(layout, 0.0, 800.0, d=-5.0)
+    second = _attempt(layout, 0.0, L - 1.0)  # then a clean round
+    third = _attempt(layout, 0.0, 600.0 - PASS_MARGIN_M, d=-3.0)  # hits #1, misses #2
+    trace, ids = _trace(first, second, third)
+    trace["V"][ids == 0] = np.linspace(60.0, 95.0, int((ids == 0).sum()))
+    reasons = ["off_road", "rounds_completed", "collision"]
+    rows = barricade_outcomes(trace, ids, reasons, layout, starts_m=[0.0, 0.0, 0.0])
+    ends = attempt_outcomes(trace, ids, reasons, layout, starts_m=[0.0, 0.0, 0.0])
+    assert [(a["reason"], a["barricades_ahead"]) for a in ends] == [
+        ("off_road", 1), ("rounds_completed", 0), ("collision", 1)
+    ]  # fmt: skip
+    assert ends[0]["station_m"] == pytest.approx(800.0)
+    assert ends[0]["curvature_1pm"] == pytest.approx(1 / 300.0)  # inside the arc
+    assert ends[0]["speed_kmh"] == pytest.approx(95.0)
+    assert ends[1]["station_m"] == pytest.approx(L - 1.0)
+    c = counts(rows, ends)
+    assert c["barricades_total"] == 2 + 3 + 2 and c["barricades_passed"] == 2 + 3 + 1
+    assert c["barricades_missed"] == 2
+    assert c["barricades_passed_of_road"] == pytest.approx(6 / 9)
+    # A road without barricades: the ends are still told, the share is None.
+    empty = Layout("none", None, layout.track, [])
+    ends = attempt_outcomes(trace, ids, reasons, empty, starts_m=[0.0, 0.0, 0.0])
+    assert [a["barricades_ahead"] for a in ends] == [0, 0, 0]
+    assert counts([], ends)["barricades_passed_of_road"] is None
+
+
 def test_a_random_start_meets_the_barricades_in_driving_order_across_the_line(
     layout: Layout,
 ) -> None:
@@ -134,7 +166,9 @@ def test_hits_by_curvature_bins(layout: Layout) -> None:
 def test_the_curvature_plot_is_written(layout: Layout, tmp_path) -> None:
     from workers.pipeline.plots import barricades_curvature_png
 
-    trace, ids = _trace(_attempt(layout, 0.0, 900.0 - PASS_MARGIN_M))
-    rows = barricade_outcomes(trace, ids, ["collision"], layout, starts_m=[0.0])
-    out = barricades_curvature_png(rows, tmp_path / "k.png", title="synthetic")
+    trace, ids = _trace(_attempt(layout, 0.0, 900.0 - PASS_MARGIN_M), _attempt(layout, 0.0, 800.0))
+    reasons = ["collision", "off_road"]
+    rows = barricade_outcomes(trace, ids, reasons, layout, starts_m=[0.0, 0.0])
+    ends = attempt_outcomes(trace, ids, reasons, layout, starts_m=[0.0, 0.0])
+    out = barricades_curvature_png(rows, tmp_path / "k.png", title="synthetic", attempts=ends)
     assert out.is_file() and out.stat().st_size > 5000

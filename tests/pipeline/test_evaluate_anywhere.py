@@ -56,6 +56,12 @@ def _consistent(s: dict[str, Any]) -> None:
         assert set(row) >= ROW_KEYS
         assert not (row["passed"] and row["hit"])
         assert 0.0 <= row["curvature_1pm"] <= 1 / 90 + 1e-9  # gen314's sharpest: 90 m
+    # Every attempt is told where it ended; those that failed count what they never met.
+    assert len(s["attempts"]) == sum(s["end_reasons"].values())
+    assert [a["reason"] for a in s["attempts"]].count("collision") == s["collisions"]
+    assert s["barricades_missed"] == sum(a["barricades_ahead"] for a in s["attempts"])
+    on_road = s["barricades_total"] + s["barricades_missed"]
+    assert s["barricades_passed_of_road"] == pytest.approx(s["barricades_passed"] / on_road)
 
 
 def test_the_shipped_agent_on_gen314_with_a_seeded_layout(no_expert_driving: list) -> None:

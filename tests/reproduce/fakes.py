@@ -108,6 +108,8 @@ def fake_results(
                     "barricades_total": 8,
                     "barricades_passed": sum(b["passed"] for b in hits),
                     "barricades_hit": sum(b["hit"] for b in hits),
+                    # the stochastic agent's drive ends at its hit: 2 more never reached
+                    "barricades_missed": 0 if det else 2,
                 }
             )
         r.evaluations.append(out)

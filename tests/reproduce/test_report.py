@@ -42,8 +42,9 @@ def test_claims_are_computed_per_seed() -> None:
     # The stochastic agent's variance ratio (0.9) is closer to 1 than the deterministic (0.05).
     assert claims["stoch_variability_D"]["our_value"] < 0
     assert claims["stoch_variability_D"]["supports"] is True
-    # Generalization: the stochastic agent hit one barricade of 8 per drive.
-    assert claims["gen_stochastic_avoids_all"]["our_value"] == pytest.approx(7 / 8)
+    # Generalization: the stochastic agent hit one barricade of 8 met per drive, and never
+    # reached 2 more: it passed 7 of the road's 10.
+    assert claims["gen_stochastic_avoids_all"]["our_value"] == pytest.approx(7 / 10)
     assert claims["gen_stochastic_avoids_all"]["supports"] is False
     assert claims["gen_high_curvature"]["our_value"] == pytest.approx(0.02 - 0.002)
     # The FOV variant was not run: the claim says why, with no number.
@@ -124,6 +125,10 @@ def test_report_files(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     det_row = next(line for line in md.splitlines() if line.startswith("| deterministic | det"))
     assert f"{bias['mean']:+.2f} km/h" in det_row
     assert "`fov-long`:" in md  # not run, and why
+    gen = next(line for line in md.splitlines() if line.startswith("| stochastic | det")
+               and "%)" in line)  # fmt: skip
+    assert "(87.5 %)" in gen and "(70.0 %)" in gen  # of those met, of the road's
+    assert "passed / on the road" in html
 
 
 def test_figures_of_the_paper(tmp_path: Path) -> None:

@@ -130,7 +130,8 @@ def handle(args: argparse.Namespace) -> int:
 
         barricades_curvature_png(result.barricades, args.curvature_plot,
                                  title=f"{Path(ckpt).name} on {ev.track}/{ev.layout}/"
-                                 f"{ev.layout_seed} ({args.mode})")  # fmt: skip
+                                 f"{ev.layout_seed} ({args.mode})",
+                                 attempts=result.attempts)  # fmt: skip
     if args.out is not None:
         from workers.pipeline.plots import comparison_png
 
@@ -153,7 +154,14 @@ def handle(args: argparse.Namespace) -> int:
     print(
         f"  barricades        {s['barricades_passed']} passed, {s['barricades_hit']} hit, "
         f"of {s['barricades_total']} met"
+        + (f"; {s['barricades_missed']} never reached" if s.get("barricades_missed") else "")
     )
+    for a in s.get("attempts") or []:
+        if a["reason"] != "rounds_completed":
+            print(
+                f"    attempt {a['attempt'] + 1} ended {a['reason']} at {a['station_m']:.0f} m, "
+                f"|κ| {a['curvature_1pm']:.4f} 1/m, {a['speed_kmh']:.0f} km/h"
+            )
     for r in s["barricades"]:
         if r["hit"]:
             print(

@@ -12,7 +12,9 @@ reached it (a drive of 7 rounds meets each barricade up to 7 times).
   is clear of it;
 - neither: the attempt ended otherwise (off the road, too slow, wrong way) less than
   `REACH_M` before it: the barricade was reached and not passed. Barricades further ahead
-  of an attempt's end were never reached and are not counted.
+  of an attempt's end were never reached and are not counted as met; `attempt_outcomes`
+  counts them (`barricades_ahead`), so that the share of the road's barricades passed
+  does not flatter a drive that left the road early.
 
 The local curvature is the largest |κ| within `CURVATURE_BEFORE_M` before the barricade
 to `CURVATURE_AFTER_M` after it: the stretch where the car changes lanes to avoid it, so
@@ -37,6 +39,8 @@ CURVATURE_AFTER_M = 10.0
 CURVATURE_STEP_M = 1.0
 KEYS = ("index", "station_m", "track_position_m", "passed", "hit", "curvature_1pm",
         "speed_kmh", "round", "attempt")  # fmt: skip
+ATTEMPT_KEYS = ("attempt", "reason", "station_m", "curvature_1pm", "speed_kmh",
+                "barricades_ahead")  # fmt: skip
 
 
 def local_curvature(track: Any, station_m: float) -> float:
@@ -69,16 +73,42 @@ def barricade_outcomes(
     "rounds_completed"); `starts_m[k]`: its start station (default: estimated from the
     first step). `layout`: a `workers.sim` Layout (its track gives the curvature).
     """
+    return _encounters(trace, attempt, end_reasons, layout, starts_m)[0]
+
+
+def attempt_outcomes(
+    trace: dict[str, np.ndarray],
+    attempt: np.ndarray,
+    end_reasons: Sequence[str],
+    layout: Any,
+    *,
+    starts_m: Sequence[float] | None = None,
+) -> list[dict[str, Any]]:
+    """One row per attempt (keys `ATTEMPT_KEYS`): how and where it ended (station in the
+    lap, the local curvature there as for a barricade, the speed) and `barricades_ahead`,
+    the barricades of its round that it never reached because it ended first. An attempt
+    that leaves the road after five barricades has passed all it met, not the road's."""
+    return _encounters(trace, attempt, end_reasons, layout, starts_m)[1]
+
+
+def _encounters(
+    trace: dict[str, np.ndarray],
+    attempt: np.ndarray,
+    end_reasons: Sequence[str],
+    layout: Any,
+    starts_m: Sequence[float] | None,
+) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
     track = layout.track
     L = float(track.length_m)
     stations = np.asarray(layout.stations_m, dtype=np.float64)
-    if len(stations) == 0 or len(attempt) == 0:
-        return []
+    if len(attempt) == 0:
+        return [], []
     positions = np.asarray(layout.track_positions_m, dtype=np.float64)
-    centers = np.asarray(layout.centers, dtype=np.float64)
+    centers = np.asarray(layout.centers, dtype=np.float64).reshape(-1, 2)
     curvature = [local_curvature(track, float(b)) for b in stations]
     s_all, v_all = np.asarray(trace["s"], np.float64), np.asarray(trace["V"], np.float64)
     rows: list[dict[str, Any]] = []
+    ends: list[dict[str, Any]] = []
     rounds_before = 0
     for k in np.unique(attempt):
         sel = np.flatnonzero(attempt == k)
@@ -86,14 +116,18 @@ def barricade_outcomes(
         start = float(starts_m[k]) if starts_m is not None else _start_of(s, v)
         end = float(s[-1])
         reason = end_reasons[k] if k < len(end_reasons) else ""
+        completed = reason in ("", "rounds_completed")
         hit: tuple[int, float] | None = None  # (barricade index, its station with laps)
-        if reason == "collision":
+        if reason == "collision" and len(stations):
             x, y = float(trace["x"][sel[-1]]), float(trace["y"][sel[-1]])
             j = int(np.argmin(np.hypot(centers[:, 0] - x, centers[:, 1] - y)))
             lap = np.round((end - stations[j]) / L)
             hit = (j, float(stations[j] + lap * L))
-        failed = reason not in ("", "rounds_completed", "collision")
+        failed = not completed and reason != "collision"
+        # The end of the round this attempt was driving: what it had left to meet.
+        round_end = start + (np.floor((end - start) / L + 1e-9) + 1) * L
         found = []
+        ahead = 0
         first_lap, last_lap = int(np.floor(start / L)), int(np.floor(end / L)) + 1
         for lap in range(first_lap, last_lap + 1):
             for j, b in enumerate(stations):
@@ -104,6 +138,7 @@ def barricade_outcomes(
                 passed = not is_hit and end >= at + PASS_MARGIN_M
                 reached = is_hit or passed or (failed and at - end <= REACH_M and at > end)
                 if not reached:
+                    ahead += int(not completed and end < at <= round_end)
                     continue
                 if is_hit:
                     # The speed it came in at: the step before the one that stopped it.
@@ -122,19 +157,35 @@ def barricade_outcomes(
                     "attempt": int(k),
                 }))  # fmt: skip
         rows += [row for _, row in sorted(found, key=lambda f: f[0])]
-        rounds_before += int(np.floor((end - start) / L + 1e-9)) + (
-            0 if reason in ("", "rounds_completed") else 1
-        )
-    return rows
+        ends.append({
+            "attempt": int(k),
+            "reason": reason or "rounds_completed",
+            "station_m": float(np.mod(end, L)),
+            "curvature_1pm": local_curvature(track, float(np.mod(end, L))),
+            "speed_kmh": float(v[-2] if reason == "collision" and len(v) > 1 else v[-1]),
+            "barricades_ahead": int(ahead),
+        })  # fmt: skip
+        rounds_before += int(np.floor((end - start) / L + 1e-9)) + (0 if completed else 1)
+    return rows, ends
 
 
-def counts(rows: list[dict[str, Any]]) -> dict[str, int]:
-    """`barricades_total`, `barricades_passed`, `barricades_hit` of the rows."""
-    return {
+def counts(
+    rows: list[dict[str, Any]], attempts: list[dict[str, Any]] | None = None
+) -> dict[str, Any]:
+    """`barricades_total` (met), `barricades_passed`, `barricades_hit` of the rows; with the
+    attempts' rows also `barricades_missed` (never reached: an attempt ended before them)
+    and `barricades_passed_of_road`, passed / (met + missed), None without barricades."""
+    out: dict[str, Any] = {
         "barricades_total": len(rows),
         "barricades_passed": sum(bool(r["passed"]) for r in rows),
         "barricades_hit": sum(bool(r["hit"]) for r in rows),
     }
+    if attempts is not None:
+        missed = sum(int(a["barricades_ahead"]) for a in attempts)
+        on_road = len(rows) + missed
+        out["barricades_missed"] = missed
+        out["barricades_passed_of_road"] = out["barricades_passed"] / on_road if on_road else None
+    return out
 
 
 def by_curvature(rows: list[dict[str, Any]], edges_1pm: Sequence[float]) -> list[dict[str, float]]:

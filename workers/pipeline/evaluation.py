@@ -57,6 +57,9 @@ class EvalResult:
     scorecard: list[dict[str, Any]] | None = field(default=None, repr=False)
     # One row per barricade met in a round (`workers.pipeline.barricades.KEYS`).
     barricades: list[dict[str, Any]] = field(default_factory=list, repr=False)
+    # One row per attempt: how and where it ended (`workers.pipeline.barricades.ATTEMPT_KEYS`);
+    # None where the env has no layout.
+    attempts: list[dict[str, Any]] | None = field(default=None, repr=False)
     attempt_ends: list[str] = field(default_factory=list, repr=False)  # per attempt
     attempt_starts: list[dict[str, float]] = field(default_factory=list, repr=False)
 
@@ -85,8 +88,10 @@ class EvalResult:
         }
         from workers.pipeline.barricades import counts
 
-        out.update(counts(self.barricades))
+        out.update(counts(self.barricades, self.attempts))
         out["barricades"] = self.barricades
+        if self.attempts is not None:
+            out["attempts"] = self.attempts
         if self.comparison is not None:
             out["gp_comparison"] = self.gp_comparison
         if self.scorecard is not None:
@@ -253,7 +258,7 @@ def evaluate_policy(
     completed rounds on. `random_starts`: every attempt starts at a `random_start`.
     `std_scale`: stochastic driving with the policy's standard deviations times it.
     """
-    from workers.pipeline.barricades import barricade_outcomes
+    from workers.pipeline.barricades import attempt_outcomes, barricade_outcomes
     from workers.rl.evaluate import drive
 
     policy.eval()
@@ -262,12 +267,13 @@ def evaluate_policy(
     # An attempt that stopped because the rounds were done ends as "rounds_completed".
     ends = [e or "rounds_completed" for e in recorder.ends]
     rows: list[dict[str, Any]] = []
+    attempts: list[dict[str, Any]] | None = None
     layout = getattr(env, "layout", None)
     if layout is not None and hasattr(layout, "stations_m"):
         known = len(recorder.starts) == len(ends)
-        rows = barricade_outcomes(trace, attempt, ends, layout,
-                                  starts_m=[s["station_m"] for s in recorder.starts]
-                                  if known else None)  # fmt: skip
+        starts = [s["station_m"] for s in recorder.starts] if known else None
+        rows = barricade_outcomes(trace, attempt, ends, layout, starts_m=starts)
+        attempts = attempt_outcomes(trace, attempt, ends, layout, starts_m=starts)
     m = band_measures(trace["station_in_lap"], trace["D"], trace["V"], band)
     agent_gp, comparison = None, None
     if fit_gp and done >= 2:
@@ -283,6 +289,7 @@ def evaluate_policy(
         comparison=comparison,
         band=band,
         barricades=rows,
+        attempts=attempts,
         attempt_ends=ends,
         attempt_starts=recorder.starts,
         **m,

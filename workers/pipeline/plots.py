@@ -68,10 +68,21 @@ def comparison_png(result: Any, band: dict[str, Any], path: str | Path, title: s
 CURVATURE_BIN_EDGES_1PM = (0.0, 0.001, 0.003, 0.005, 0.007, 0.009, 0.012)  # |κ| bins (1/m)
 
 
-def barricades_curvature_png(rows: list[dict[str, Any]], path: str | Path, title: str = "") -> Path:
+def _reasons(attempts: list[dict[str, Any]]) -> str:
+    return "/".join(sorted({str(a["reason"]).replace("_", " ") for a in attempts}))
+
+
+def barricades_curvature_png(
+    rows: list[dict[str, Any]],
+    path: str | Path,
+    title: str = "",
+    attempts: list[dict[str, Any]] | None = None,
+) -> Path:
     """Collisions against the road's local curvature: top, every barricade met, passed
-    (green) or hit (red), at its |κ| and the agent's speed there; bottom, the share hit per
-    curvature bin with the encounters counted (`workers.pipeline.barricades`)."""
+    (green) or hit (red), at its |κ| and the agent's speed there, and each attempt that
+    left the road (black x, `attempts`: `workers.pipeline.barricades.attempt_outcomes`) at
+    the |κ| and speed where it did; bottom, the share hit per curvature bin with the
+    encounters counted (`workers.pipeline.barricades`)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -90,10 +101,16 @@ def barricades_curvature_png(rows: list[dict[str, Any]], path: str | Path, title
                                (other, "tab:gray", "reached, ended otherwise")):  # fmt: skip
         if sel.any():
             ax.scatter(k[sel], v[sel], s=18, c=colour, alpha=0.6, label=f"{label} ({sel.sum()})")
+    left = [a for a in attempts or [] if a["reason"] not in ("rounds_completed", "collision")]
+    if left:
+        label = f"attempt ended {_reasons(left)} ({len(left)})"
+        ax.scatter([a["curvature_1pm"] for a in left], [a["speed_kmh"] for a in left], s=40,
+                   c="black", marker="x", label=label)  # fmt: skip
     ax.set_ylabel("agent speed there (km/h)")
     ax.legend(loc="best", fontsize=8)
     ax.grid(alpha=0.3)
-    top = max(CURVATURE_BIN_EDGES_1PM[-1], float(k.max(initial=0.0)) * 1.05)
+    k_left = max((float(a["curvature_1pm"]) for a in left), default=0.0)
+    top = max(CURVATURE_BIN_EDGES_1PM[-1], float(k.max(initial=0.0)) * 1.05, k_left * 1.05)
     edges = [e for e in CURVATURE_BIN_EDGES_1PM if e < top] + [top]
     bins = by_curvature(rows, edges)
     ax = axes[1]
@@ -107,7 +124,11 @@ def barricades_curvature_png(rows: list[dict[str, Any]], path: str | Path, title
     ax.set_ylabel("share hit")
     ax.set_xlabel("local curvature |κ| (1/m), max over 50 m before to 10 m after")
     ax.grid(alpha=0.3)
-    fig.suptitle(f"{title}  barricades: {passed.sum()} passed, {hit.sum()} hit of {len(rows)}")
+    ended = f"; {len(left)} attempts ended {_reasons(left)}" if left else ""
+    fig.suptitle(
+        f"{title}  barricades: {passed.sum()} passed, {hit.sum()} hit of {len(rows)}{ended}",
+        fontsize=10,
+    )
     fig.tight_layout()
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)

@@ -82,8 +82,11 @@ def _log_distance(x: float) -> float:
 
 
 def barricade_share(group: str, what: str = "passed") -> PerSeed:
-    """Per seed: barricades passed (or hit) / reached, pooled over the generalization drives
-    of both driving modes (the paper does not say which mode drove its new roads)."""
+    """Per seed: barricades passed (or hit) / the road's barricades, pooled over the
+    generalization drives of both driving modes (the paper does not say which mode drove
+    its new roads). The road's barricades are those met plus those never reached because a
+    drive ended first (`barricades_missed`); results stored before that key existed count
+    only those met."""
 
     def per_seed(r: StudyResults) -> dict[int, float | None]:
         tot: dict[int, list[int]] = {}
@@ -92,9 +95,10 @@ def barricade_share(group: str, what: str = "passed") -> PerSeed:
             part = _num(e.summary.get(f"barricades_{what}"))
             if total is None or part is None:
                 continue
+            missed = _num(e.summary.get("barricades_missed")) or 0
             t = tot.setdefault(_seed_of(e.training), [0, 0])
             t[0] += int(part)
-            t[1] += int(total)
+            t[1] += int(total) + int(missed)
         return {s: (p / n if n else None) for s, (p, n) in tot.items()}
 
     return per_seed
@@ -299,7 +303,8 @@ CLAIMS: tuple[Claim, ...] = (
         "%",
         lambda x: x >= 0.999,
         ("stochastic",),
-        "barricades passed / reached on gen314, all layouts and seeds, both driving modes",
+        "barricades passed / on the road (met + never reached) on gen314, all layouts and "
+        "seeds, both driving modes",
     ),
     Claim(
         "gen_stochastic_better",

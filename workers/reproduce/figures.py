@@ -211,7 +211,8 @@ def _barricade_stations() -> list[float]:
 def generalization_figure(
     r: StudyResults, folder: Path, name: str = "generalization.png"
 ) -> str | None:
-    """Share of barricades passed on the new road, per agent group, layout and mode."""
+    """Share of the new road's barricades passed (met + never reached), per agent group,
+    layout and mode."""
     rows: dict[tuple[str, str, str], list[int]] = {}
     for e in r.evaluations:
         if e.stage != "generalize" or e.error or e.summary.get("barricades_total") is None:
@@ -219,7 +220,8 @@ def generalization_figure(
         key = (e.training.rsplit("-s", 1)[0], e.mode, str(e.layout))
         t = rows.setdefault(key, [0, 0])
         t[0] += int(e.summary.get("barricades_passed") or 0)
-        t[1] += int(e.summary["barricades_total"])
+        # Over the road's barricades: those met and those a drive ended before reaching.
+        t[1] += int(e.summary["barricades_total"]) + int(e.summary.get("barricades_missed") or 0)
     if not rows:
         return None
     plt = _plt()
@@ -230,7 +232,7 @@ def generalization_figure(
     ax.axhline(0.95, color="black", ls="--", lw=0.8, label="issue 14 goal: 95 %")
     ax.set_xticks(range(len(keys)))
     ax.set_xticklabels([f"{g}\n{m[:5]}\n{lay}" for g, m, lay in keys], fontsize=7)
-    ax.set_ylabel("barricades passed / reached")
+    ax.set_ylabel("barricades passed / on the road")
     ax.set_ylim(0, 1.05)
     ax.legend(fontsize=8)
     ax.set_title(

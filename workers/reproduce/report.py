@@ -129,6 +129,7 @@ def generalization_table(r: StudyResults) -> list[dict[str, Any]]:
                 "total": 0,
                 "passed": 0,
                 "hit": 0,
+                "missed": 0,  # None once a drive stored without `barricades_missed`
                 "collisions": 0,
             },
         )
@@ -139,6 +140,8 @@ def generalization_table(r: StudyResults) -> list[dict[str, Any]]:
             continue
         for k in ("total", "passed", "hit"):
             row[k] += int(e.summary.get(f"barricades_{k}") or 0)
+        missed = e.summary.get("barricades_missed")
+        row["missed"] = None if missed is None or row["missed"] is None else row["missed"] + missed
         row["collisions"] += int(e.summary.get("collisions") or 0)
     return [rows[k] for k in sorted(rows)]
 
@@ -270,18 +273,19 @@ def _claims(claims: list[dict[str, Any]]) -> str:
 def _gen_table(rows: list[dict[str, Any]]) -> str:
     if not rows:
         return "<p class=na>no generalization drives.</p>"
+    from workers.reproduce.summary import GEN_SHARE_HEADS, gen_shares
+
+    heads = "".join(f"<th>{_e(h)}</th>" for h in GEN_SHARE_HEADS)
     out = (
         "<table><tr><th>agent</th><th>mode</th><th>layout</th><th>drives</th>"
-        "<th>barricades passed / reached</th><th>hit</th><th>errors</th></tr>"
+        f"{heads}<th>hit</th><th>errors</th></tr>"
     )
     for r in rows:
-        share = f"{r['passed']} / {r['total']}" + (
-            f" ({100 * r['passed'] / r['total']:.0f} %)" if r["total"] else ""
-        )
+        met, road = gen_shares(r)
         err = _e(r.get("error", "")) if r["errors"] else ""
         out += (
             f"<tr><td>{_e(r['variant'])}</td><td>{_e(r['mode'])}</td><td>{_e(r['layout'])}"
-            f"</td><td>{r['drives']}</td><td>{share}</td><td>{r['hit']}</td>"
+            f"</td><td>{r['drives']}</td><td>{met}</td><td>{road}</td><td>{r['hit']}</td>"
             f"<td>{r['errors']} <small>{err}</small></td></tr>"
         )
     return out + "</table>"

@@ -67,17 +67,29 @@ def variant_table(rows: list[dict[str, Any]]) -> list[str]:
     return _table(["variant", "driving", "seeds", *(n for _, n, _ in MD_KEYS)], body)
 
 
+GEN_SHARE_HEADS = ("barricades passed / met", "passed / on the road (met + never reached)")
+
+
+def gen_shares(row: dict[str, Any]) -> tuple[str, str]:
+    """A generalization row's passed barricades over those met, and over the road's (met +
+    never reached, "—" for results stored without `barricades_missed`)."""
+
+    def share(n: int, d: int) -> str:
+        return f"{n} / {d}" + (f" ({100 * n / d:.1f} %)" if d else "")
+
+    met = share(row["passed"], row["total"])
+    missed = row.get("missed")
+    return met, "—" if missed is None else share(row["passed"], row["total"] + missed)
+
+
 def generalization_rows(rows: list[dict[str, Any]]) -> list[str]:
     if not rows:
         return ["No generalization drives."]
     body = []
     for r in rows:
-        share = f"{r['passed']} / {r['total']}"
-        if r["total"]:
-            share += f" ({100 * r['passed'] / r['total']:.1f} %)"
-        body.append([r["variant"], r["mode"], r["layout"], r["drives"], share, r["hit"],
+        body.append([r["variant"], r["mode"], r["layout"], r["drives"], *gen_shares(r), r["hit"],
                      r["errors"]])  # fmt: skip
-    head = ["agent", "driving", "layout", "drives", "barricades passed / reached", "hit", "errors"]
+    head = ["agent", "driving", "layout", "drives", *GEN_SHARE_HEADS, "hit", "errors"]
     return _table(head, body)
 
 
