@@ -73,3 +73,45 @@ def test_quick_profile_end_to_end(tmp_path: Path, monkeypatch: pytest.MonkeyPatc
     assert {"det_speed_overestimate", "stoch_speed_overestimate"} <= {c["id"] for c in measured}
     assert doc["figures"]["fig7"] and doc["figures"]["fig10"]
     assert (tmp_path / "home" / "reports" / "quick" / "report.html").is_file()
+
+
+def test_redo_drives_one_stage_again_in_place(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from workers.reproduce.local import LocalExecutor
+    from workers.reproduce.results import EvalOutcome, StudyResults, drive_fields
+
+    monkeypatch.setenv("DRIVELAB_HOME", str(tmp_path / "home"))
+    monkeypatch.setattr(report, "all_figures", fake_figures)
+    out = tmp_path / "study"
+    r = fake_results(seeds=(1, 2))
+    r.save(out)
+    # The fake trainings' checkpoints (/x/...) do not exist: nothing can be driven.
+    assert main(["reproduce", "--redo", "generalize", "--out", str(out), "--no-progress"]) == 2
+    assert "checkpoints of" in capsys.readouterr().err
+    ckpt = tmp_path / "agent.pt"
+    ckpt.write_bytes(b"stands in for a checkpoint")
+    for t in r.trainings.values():
+        t.checkpoint = str(ckpt)
+    r.save(out)
+    kept = [e.id for e in r.evaluations if e.stage != "generalize"]
+    redone = sorted(e.id for e in r.evaluations if e.stage == "generalize")
+    driven: list[str] = []
+
+    def drive(self, spec, results) -> EvalOutcome:
+        driven.append(spec.id)
+        s = {"barricades_total": 4, "barricades_passed": 4, "barricades_hit": 0,
+             "barricades_missed": 4, "collisions": 0}  # fmt: skip
+        return EvalOutcome(**drive_fields(spec), summary=s, seconds=0.1)
+
+    monkeypatch.setattr(LocalExecutor, "evaluate_one", drive)
+    assert main(["reproduce", "--redo", "generalize", "--out", str(out), "--no-progress"]) == 0
+    assert sorted(driven) == redone  # that stage only, each drive once
+    again = StudyResults.load(out)
+    assert [e.id for e in again.evaluations if e.stage != "generalize"] == kept
+    assert sorted(e.id for e in again.evaluations if e.stage == "generalize") == redone
+    assert any("--redo generalize" in note for note in again.notes)
+    doc = json.loads((out / "report.json").read_text())
+    claim = next(c for c in doc["claims"] if c["id"] == "gen_stochastic_avoids_all")
+    assert claim["our_value"] == pytest.approx(0.5)  # 4 passed of the road's 8
+    assert main(["reproduce", "--redo", "generalize", "--report-only", "--out", str(out)]) == 2

@@ -69,6 +69,14 @@ def register(subparsers: Any) -> None:
         help="write the report again from DIR/results.json (no driving)",
     )
     p.add_argument(
+        "--redo",
+        choices=["generalize"],
+        default=None,
+        metavar="STAGE",
+        help="drive this stage again (generalize) with DIR/results.json's trainings, here, and "
+        "write the report (after its measures changed; the checkpoints must still exist)",
+    )
+    p.add_argument(
         "--no-publish",
         action="store_true",
         help="do not copy the report to $DRIVELAB_HOME/reports/ (the dashboard's list)",
@@ -115,12 +123,17 @@ def handle(args: argparse.Namespace) -> int:
         if sys.argv[1:2] == ["reproduce"]
         else (f"drivelab reproduce --profile {profile.name} --out {out}")
     )
-    if args.report_only:
+    if args.report_only or args.redo:
+        if args.report_only and args.redo:
+            raise UserError("give --report-only (no driving) or --redo STAGE, not both")
         if not (out / RESULTS_FILE).is_file():
             raise UserError(f"{out / RESULTS_FILE} does not exist: run the study first")
         results = StudyResults.load(out)
         profile = get_profile(results.profile["name"])  # the study's own, not --profile
         command = results.command or f"drivelab reproduce --profile {profile.name} --out {out}"
+        if args.redo:
+            redo_stage(results, out, args.redo, args.jobs, args.no_progress)
+            results.save(out)
     else:
         from workers.reproduce.trained import given_trainings, parse_trained
 
@@ -171,3 +184,35 @@ def handle(args: argparse.Namespace) -> int:
             + (f"; on the dashboard: {published}" if published else "")
         )
     return 0
+
+
+def redo_stage(results: Any, out: Path, stage: str, jobs: int, no_progress: bool) -> None:
+    """Drive `stage` of a finished study again, locally, with its own trainings, in place of
+    that stage's stored evaluations; the notes say when and why the numbers are newer."""
+    import datetime
+    import time
+
+    from workers.reproduce import progress
+    from workers.reproduce.local import LocalExecutor
+    from workers.reproduce.plan import build_plan
+    from workers.reproduce.profiles import Profile
+
+    plan = build_plan(Profile.from_dict(results.profile))  # the study's own sizes
+    missing = sorted(
+        t.id for t in plan.runnable_trainings()
+        if t.id in results.trainings and results.trainings[t.id].checkpoint
+        and not Path(results.trainings[t.id].checkpoint).is_file()
+    )  # fmt: skip
+    if missing:
+        raise UserError(f"--redo {stage}: the checkpoints of {missing} are gone; run the study")
+    bars = progress.silent if no_progress else progress.tqdm_bars
+    executor = LocalExecutor(plan, out / "work", bars, dict(results.trainings), jobs)
+    results.evaluations = [e for e in results.evaluations if e.stage != stage]
+    t0 = time.perf_counter()
+    executor.evaluate_stage(results, stage)
+    results.stage_seconds[stage] = time.perf_counter() - t0
+    when = datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%dT%H:%M:%SZ")
+    results.notes.append(
+        f"the {stage} stage was driven again at {when} (`drivelab reproduce --out {out} "
+        f"--redo {stage}`, {results.stage_seconds[stage]:.0f} s); its numbers are from then"
+    )

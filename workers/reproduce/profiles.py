@@ -64,6 +64,11 @@ class Profile:
                 d[k] = list(v)
         return d
 
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> Profile:
+        """The profile a study stored (`to_dict`): its lists are tuples again."""
+        return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in data.items()})
+
 
 QUICK = Profile(
     name="quick",
