@@ -110,6 +110,17 @@ def fake_results(
                     "barricades_hit": sum(b["hit"] for b in hits),
                     # the stochastic agent's drive ends at its hit: 2 more never reached
                     "barricades_missed": 0 if det else 2,
+                    # the deterministic agent's drive ends off the road in a sharp bend
+                    "attempts": [
+                        {
+                            "attempt": 0,
+                            "reason": "off_road" if det else "collision",
+                            "station_m": 390.0,
+                            "curvature_1pm": -0.02 if det else 0.0,
+                            "speed_kmh": 85.0,
+                            "barricades_ahead": 0 if det else 2,
+                        }
+                    ],
                 }
             )
         r.evaluations.append(out)

@@ -129,6 +129,12 @@ def test_report_files(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
                and "%)" in line)  # fmt: skip
     assert "(87.5 %)" in gen and "(70.0 %)" in gen  # of those met, of the road's
     assert "passed / on the road" in html
+    gen_rows = {(g["variant"], g["mode"], g["layout"]): g for g in data["tables"]["generalization"]}
+    det = next(g for (v, _, _), g in gen_rows.items() if v == "deterministic")
+    assert det["left_road"] == det["drives"] and det["left_road_curvature_1pm"] == 0.02
+    sto = next(g for (v, _, _), g in gen_rows.items() if v == "stochastic")
+    assert sto["left_road"] == 0 and sto["left_road_curvature_1pm"] is None
+    assert f"| {det['drives']} (0.0200 1/m) |" in md
 
 
 def test_figures_of_the_paper(tmp_path: Path) -> None:

@@ -244,8 +244,9 @@ def generalization_figure(
 def curvature_figure(
     r: StudyResults, folder: Path, name: str = "collisions_curvature.png"
 ) -> str | None:
-    """Each barricade reached on the new roads: local |curvature| and passed or hit."""
-    passed, hit = [], []
+    """Each barricade reached on the new roads, passed or hit, and each drive that left the
+    road, at the local |curvature| there (`workers.pipeline.barricades`)."""
+    passed, hit, left = [], [], []
     for e in r.evaluations:
         if e.stage != "generalize" or e.error:
             continue
@@ -257,12 +258,17 @@ def curvature_figure(
                 hit.append(abs(float(k)))
             elif b.get("passed"):
                 passed.append(abs(float(k)))
-    if not passed and not hit:
+        for a in e.summary.get("attempts") or []:
+            if a.get("reason") not in ("rounds_completed", "collision", None):
+                left.append(abs(float(a["curvature_1pm"])))
+    if not passed and not hit and not left:
         return None
     plt = _plt()
     fig, ax = plt.subplots(figsize=(8, 4))
     rng = np.random.default_rng(0)
-    for ys, xs, color, label in ((0, passed, "tab:green", "passed"), (1, hit, "tab:red", "hit")):
+    groups = ((0, passed, "tab:green", "barricade passed"), (1, hit, "tab:red", "barricade hit"),
+              (2, left, "black", "drive left the road"))  # fmt: skip
+    for ys, xs, color, label in groups:
         ax.scatter(
             xs,
             ys + rng.uniform(-0.15, 0.15, len(xs)),
@@ -271,11 +277,11 @@ def curvature_figure(
             alpha=0.6,
             label=f"{label} ({len(xs)})",
         )
-    ax.set_yticks([0, 1])
-    ax.set_yticklabels(["passed", "hit"])
-    ax.set_xlabel("|curvature| at the barricade (1/m)")
+    ax.set_yticks([0, 1, 2])
+    ax.set_yticklabels(["passed", "hit", "left the road"])
+    ax.set_xlabel("|curvature| at the barricade, or where the drive left the road (1/m)")
     ax.legend(fontsize=8)
-    ax.set_title("Collisions against curvature (generalization drives, all agents)", fontsize=10)
+    ax.set_title("Failures against curvature (generalization drives, all agents)", fontsize=10)
     return _save(fig, folder, name)
 
 

@@ -15,6 +15,8 @@ import time
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from workers.pipeline.report import json_safe
 from workers.reproduce import claims as claims_mod
 from workers.reproduce.figures import all_figures
@@ -131,6 +133,8 @@ def generalization_table(r: StudyResults) -> list[dict[str, Any]]:
                 "hit": 0,
                 "missed": 0,  # None once a drive stored without `barricades_missed`
                 "collisions": 0,
+                "left_road": 0,  # drives that ended off the road (or too slow, wrong way)
+                "left_road_curvature_1pm": [],  # |κ| where they did; the median, at the end
             },
         )
         row["drives"] += 1
@@ -143,6 +147,13 @@ def generalization_table(r: StudyResults) -> list[dict[str, Any]]:
         missed = e.summary.get("barricades_missed")
         row["missed"] = None if missed is None or row["missed"] is None else row["missed"] + missed
         row["collisions"] += int(e.summary.get("collisions") or 0)
+        for a in e.summary.get("attempts") or []:
+            if a.get("reason") not in ("rounds_completed", "collision", None):
+                row["left_road"] += 1
+                row["left_road_curvature_1pm"].append(abs(float(a["curvature_1pm"])))
+    for row in rows.values():
+        ks = row["left_road_curvature_1pm"]
+        row["left_road_curvature_1pm"] = float(np.median(ks)) if ks else None
     return [rows[k] for k in sorted(rows)]
 
 
@@ -273,12 +284,17 @@ def _claims(claims: list[dict[str, Any]]) -> str:
 def _gen_table(rows: list[dict[str, Any]]) -> str:
     if not rows:
         return "<p class=na>no generalization drives.</p>"
-    from workers.reproduce.summary import GEN_SHARE_HEADS, gen_shares
+    from workers.reproduce.summary import (
+        GEN_SHARE_HEADS,
+        LEFT_ROAD_HEAD,
+        gen_shares,
+        left_road_text,
+    )
 
     heads = "".join(f"<th>{_e(h)}</th>" for h in GEN_SHARE_HEADS)
     out = (
         "<table><tr><th>agent</th><th>mode</th><th>layout</th><th>drives</th>"
-        f"{heads}<th>hit</th><th>errors</th></tr>"
+        f"{heads}<th>hit</th><th>{_e(LEFT_ROAD_HEAD)}</th><th>errors</th></tr>"
     )
     for r in rows:
         met, road = gen_shares(r)
@@ -286,6 +302,7 @@ def _gen_table(rows: list[dict[str, Any]]) -> str:
         out += (
             f"<tr><td>{_e(r['variant'])}</td><td>{_e(r['mode'])}</td><td>{_e(r['layout'])}"
             f"</td><td>{r['drives']}</td><td>{met}</td><td>{road}</td><td>{r['hit']}</td>"
+            f"<td>{_e(left_road_text(r))}</td>"
             f"<td>{r['errors']} <small>{err}</small></td></tr>"
         )
     return out + "</table>"

@@ -82,14 +82,24 @@ def gen_shares(row: dict[str, Any]) -> tuple[str, str]:
     return met, "—" if missed is None else share(row["passed"], row["total"] + missed)
 
 
+LEFT_ROAD_HEAD = "left the road (median |κ| there)"
+
+
+def left_road_text(row: dict[str, Any]) -> str:
+    """How many drives of a generalization row left the road, and how curved it was there."""
+    k = row.get("left_road_curvature_1pm")
+    return f"{row.get('left_road', 0)}" + (f" ({k:.4f} 1/m)" if k is not None else "")
+
+
 def generalization_rows(rows: list[dict[str, Any]]) -> list[str]:
     if not rows:
         return ["No generalization drives."]
     body = []
     for r in rows:
         body.append([r["variant"], r["mode"], r["layout"], r["drives"], *gen_shares(r), r["hit"],
-                     r["errors"]])  # fmt: skip
-    head = ["agent", "driving", "layout", "drives", *GEN_SHARE_HEADS, "hit", "errors"]
+                     left_road_text(r), r["errors"]])  # fmt: skip
+    head = ["agent", "driving", "layout", "drives", *GEN_SHARE_HEADS, "hit", LEFT_ROAD_HEAD,
+            "errors"]  # fmt: skip
     return _table(head, body)
 
 
