@@ -88,7 +88,7 @@ def test_redo_drives_one_stage_again_in_place(
     r.save(out)
     # The fake trainings' checkpoints (/x/...) do not exist: nothing can be driven.
     assert main(["reproduce", "--redo", "generalize", "--out", str(out), "--no-progress"]) == 2
-    assert "checkpoints of" in capsys.readouterr().err
+    assert "checkpoints of" in capsys.readouterr().err  # and where they were looked for
     ckpt = tmp_path / "agent.pt"
     ckpt.write_bytes(b"stands in for a checkpoint")
     for t in r.trainings.values():

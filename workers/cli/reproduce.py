@@ -204,7 +204,11 @@ def redo_stage(results: Any, out: Path, stage: str, jobs: int, no_progress: bool
         and not Path(results.trainings[t.id].checkpoint).is_file()
     )  # fmt: skip
     if missing:
-        raise UserError(f"--redo {stage}: the checkpoints of {missing} are gone; run the study")
+        raise UserError(
+            f"--redo {stage}: the checkpoints of {missing} are not found from {Path.cwd()} "
+            "(a relative path is read from where the command runs); run from the study's "
+            "folder, or run the study again"
+        )
     bars = progress.silent if no_progress else progress.tqdm_bars
     executor = LocalExecutor(plan, out / "work", bars, dict(results.trainings), jobs)
     results.evaluations = [e for e in results.evaluations if e.stage != stage]
