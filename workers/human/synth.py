@@ -132,10 +132,23 @@ def synthesize(
 
 
 @cache
+def _default_session(seed: int) -> tuple[Drive, ...]:
+    return tuple(synthesize(seed=seed))
+
+
+def default_session(seed: int = 0) -> list[Drive]:
+    """The default experiment: every default participant's session (2 practice + 8 recorded
+    rounds) on `paper` with `paper17`, participant i with seed + i. Cached per process (a
+    minute of driving on 2 cores; the expert, the scorecard and the tests all start from
+    it), so the drives are shared: read them, do not change them."""
+    return list(_default_session(seed))
+
+
+@cache
 def _default_expert(seed: int) -> tuple[Drive, ...]:
     from workers.human.expert import select_expert
 
-    drives = synthesize(seed=seed)
+    drives = default_session(seed)
     choice = select_expert(drives)
     return tuple(d for d in drives if d.driver == choice.driver and not d.practice)
 

@@ -176,7 +176,7 @@ def build_references(
     from workers.human.baseline import drive_baseline
     from workers.human.expert import select_expert
     from workers.human.profiles import DEFAULT_PROFILES
-    from workers.human.synth import record_session, synthesize
+    from workers.human.synth import default_session, record_session, synthesize
 
     def say(frac: float, text: str) -> None:
         if progress is not None:
@@ -184,7 +184,10 @@ def build_references(
 
     length = sim.get_track(track).length_m
     say(0.0, "synthetic participants driving")
-    session = synthesize(track=track, layout=layout, layout_seed=layout_seed, seed=expert_seed)
+    if (track, layout, layout_seed) == ("paper", "paper17", None):
+        session = default_session(expert_seed)  # the same drives, cached per process
+    else:
+        session = synthesize(track=track, layout=layout, layout_seed=layout_seed, seed=expert_seed)
     choice = select_expert(session)
     profile = next(p for p in DEFAULT_PROFILES if p.name == choice.driver)
     expert = [d for d in session if d.driver == choice.driver and not d.practice]
