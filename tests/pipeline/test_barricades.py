@@ -123,6 +123,12 @@ def test_an_attempt_that_ends_early_leaves_the_rest_of_its_round_unreached(
     assert c["barricades_total"] == 2 + 3 + 2 and c["barricades_passed"] == 2 + 3 + 1
     assert c["barricades_missed"] == 2
     assert c["barricades_passed_of_road"] == pytest.approx(6 / 9)
+    # Ending beside a barricade (its centre not yet past) met it; none is lost either way.
+    for end, met in ((600.0 + 1.0, 2), (600.0 - 30.0, 1)):
+        one, one_ids = _trace(_attempt(layout, 0.0, end, d=-5.0))
+        rows = barricade_outcomes(one, one_ids, ["off_road"], layout, starts_m=[0.0])
+        c = counts(rows, attempt_outcomes(one, one_ids, ["off_road"], layout, starts_m=[0.0]))
+        assert c["barricades_total"] == met and c["barricades_total"] + c["barricades_missed"] == 3
     # A road without barricades: the ends are still told, the share is None.
     empty = Layout("none", None, layout.track, [])
     ends = attempt_outcomes(trace, ids, reasons, empty, starts_m=[0.0, 0.0, 0.0])

@@ -10,11 +10,13 @@ reached it (a drive of 7 rounds meets each barricade up to 7 times).
   collide, the road edge ends an episode as off-road);
 - passed: the car's centre got `PASS_MARGIN_M` beyond the barricade's station, so its rear
   is clear of it;
-- neither: the attempt ended otherwise (off the road, too slow, wrong way) less than
-  `REACH_M` before it: the barricade was reached and not passed. Barricades further ahead
-  of an attempt's end were never reached and are not counted as met; `attempt_outcomes`
-  counts them (`barricades_ahead`), so that the share of the road's barricades passed
-  does not flatter a drive that left the road early.
+- neither: the attempt ended otherwise (off the road, too slow, wrong way) beside it or
+  less than `REACH_M` before it: the barricade was reached and not passed. Barricades
+  further ahead of an attempt's end (and, after a collision, any other not passed) were
+  never reached and are not counted as met; `attempt_outcomes` counts them
+  (`barricades_ahead`), so that every barricade of an unfinished round is passed, hit,
+  met or missed, and the share of the road's barricades passed does not flatter a drive
+  that left the road early.
 
 The local curvature is the largest |κ| within `CURVATURE_BEFORE_M` before the barricade
 to `CURVATURE_AFTER_M` after it: the stretch where the car changes lanes to avoid it, so
@@ -136,9 +138,11 @@ def _encounters(
                     continue  # behind the start: this round never met it
                 is_hit = hit is not None and hit[0] == j and abs(hit[1] - at) < 1e-6
                 passed = not is_hit and end >= at + PASS_MARGIN_M
-                reached = is_hit or passed or (failed and at - end <= REACH_M and at > end)
+                # Beside the car (its centre not yet past) or up to REACH_M ahead: met.
+                reached = is_hit or passed or (failed and at - end <= REACH_M)
                 if not reached:
-                    ahead += int(not completed and end < at <= round_end)
+                    # Every barricade of an unfinished round is passed, hit, met or missed.
+                    ahead += int(not completed and at <= round_end)
                     continue
                 if is_hit:
                     # The speed it came in at: the step before the one that stopped it.
