@@ -126,7 +126,7 @@ def barricades_curvature_png(
     ax.grid(alpha=0.3)
     ended = f"; {len(left)} attempts ended {_reasons(left)}" if left else ""
     fig.suptitle(
-        f"{title}  barricades: {passed.sum()} passed, {hit.sum()} hit of {len(rows)}{ended}",
+        f"{title}\nbarricades: {passed.sum()} passed, {hit.sum()} hit of {len(rows)} met{ended}",
         fontsize=10,
     )
     fig.tight_layout()
