@@ -10,11 +10,11 @@ import workers.sim as sim
 from workers.pipeline.barricades import (
     CURVATURE_BEFORE_M,
     PASS_MARGIN_M,
-    attempt_outcomes,
     barricade_outcomes,
     by_curvature,
     counts,
     local_curvature,
+    outcomes,
 )
 from workers.sim.layouts import LEFT, RIGHT, Layout, Obstacle
 
@@ -110,8 +110,7 @@ def test_an_attempt_that_ends_early_leaves_the_rest_of_its_round_unreached(
     trace, ids = _trace(first, second, third)
     trace["V"][ids == 0] = np.linspace(60.0, 95.0, int((ids == 0).sum()))
     reasons = ["off_road", "rounds_completed", "collision"]
-    rows = barricade_outcomes(trace, ids, reasons, layout, starts_m=[0.0, 0.0, 0.0])
-    ends = attempt_outcomes(trace, ids, reasons, layout, starts_m=[0.0, 0.0, 0.0])
+    rows, ends = outcomes(trace, ids, reasons, layout, starts_m=[0.0, 0.0, 0.0])
     assert [(a["reason"], a["barricades_ahead"]) for a in ends] == [
         ("off_road", 1), ("rounds_completed", 0), ("collision", 1)
     ]  # fmt: skip
@@ -126,12 +125,11 @@ def test_an_attempt_that_ends_early_leaves_the_rest_of_its_round_unreached(
     # Ending beside a barricade (its centre not yet past) met it; none is lost either way.
     for end, met in ((600.0 + 1.0, 2), (600.0 - 30.0, 1)):
         one, one_ids = _trace(_attempt(layout, 0.0, end, d=-5.0))
-        rows = barricade_outcomes(one, one_ids, ["off_road"], layout, starts_m=[0.0])
-        c = counts(rows, attempt_outcomes(one, one_ids, ["off_road"], layout, starts_m=[0.0]))
+        c = counts(*outcomes(one, one_ids, ["off_road"], layout, starts_m=[0.0]))
         assert c["barricades_total"] == met and c["barricades_total"] + c["barricades_missed"] == 3
     # A road without barricades: the ends are still told, the share is None.
     empty = Layout("none", None, layout.track, [])
-    ends = attempt_outcomes(trace, ids, reasons, empty, starts_m=[0.0, 0.0, 0.0])
+    ends = outcomes(trace, ids, reasons, empty, starts_m=[0.0, 0.0, 0.0])[1]
     assert [a["barricades_ahead"] for a in ends] == [0, 0, 0]
     assert counts([], ends)["barricades_passed_of_road"] is None
 
@@ -174,7 +172,6 @@ def test_the_curvature_plot_is_written(layout: Layout, tmp_path) -> None:
 
     trace, ids = _trace(_attempt(layout, 0.0, 900.0 - PASS_MARGIN_M), _attempt(layout, 0.0, 800.0))
     reasons = ["collision", "off_road"]
-    rows = barricade_outcomes(trace, ids, reasons, layout, starts_m=[0.0, 0.0])
-    ends = attempt_outcomes(trace, ids, reasons, layout, starts_m=[0.0, 0.0])
+    rows, ends = outcomes(trace, ids, reasons, layout, starts_m=[0.0, 0.0])
     out = barricades_curvature_png(rows, tmp_path / "k.png", title="synthetic", attempts=ends)
     assert out.is_file() and out.stat().st_size > 5000

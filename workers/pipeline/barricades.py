@@ -13,7 +13,7 @@ reached it (a drive of 7 rounds meets each barricade up to 7 times).
 - neither: the attempt ended otherwise (off the road, too slow, wrong way) beside it or
   less than `REACH_M` before it: the barricade was reached and not passed. Barricades
   further ahead of an attempt's end (and, after a collision, any other not passed) were
-  never reached and are not counted as met; `attempt_outcomes` counts them
+  never reached and are not counted as met; the attempt rows of `outcomes` count them
   (`barricades_ahead`), so that every barricade of an unfinished round is passed, hit,
   met or missed, and the share of the road's barricades passed does not flatter a drive
   that left the road early.
@@ -69,37 +69,30 @@ def barricade_outcomes(
     *,
     starts_m: Sequence[float] | None = None,
 ) -> list[dict[str, Any]]:
-    """One row per barricade encounter (keys `KEYS`), in driving order.
-
-    `end_reasons[k]`: how attempt k ended ("collision", "off_road", ..., or
-    "rounds_completed"); `starts_m[k]`: its start station (default: estimated from the
-    first step). `layout`: a `workers.sim` Layout (its track gives the curvature).
-    """
-    return _encounters(trace, attempt, end_reasons, layout, starts_m)[0]
+    """The barricade rows of `outcomes`."""
+    return outcomes(trace, attempt, end_reasons, layout, starts_m=starts_m)[0]
 
 
-def attempt_outcomes(
+def outcomes(
     trace: dict[str, np.ndarray],
     attempt: np.ndarray,
     end_reasons: Sequence[str],
     layout: Any,
     *,
     starts_m: Sequence[float] | None = None,
-) -> list[dict[str, Any]]:
-    """One row per attempt (keys `ATTEMPT_KEYS`): how and where it ended (station in the
-    lap, the local curvature there as for a barricade, the speed) and `barricades_ahead`,
-    the barricades of its round that it never reached because it ended first. An attempt
-    that leaves the road after five barricades has passed all it met, not the road's."""
-    return _encounters(trace, attempt, end_reasons, layout, starts_m)[1]
-
-
-def _encounters(
-    trace: dict[str, np.ndarray],
-    attempt: np.ndarray,
-    end_reasons: Sequence[str],
-    layout: Any,
-    starts_m: Sequence[float] | None,
 ) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
+    """(barricade rows, attempt rows) of an evaluation's trace.
+
+    Barricade rows: one per barricade encounter (keys `KEYS`), in driving order. Attempt
+    rows: one per attempt (keys `ATTEMPT_KEYS`), how and where it ended (station in the
+    lap, the local curvature there as for a barricade, the speed) and `barricades_ahead`,
+    the barricades of its round that it never reached because it ended first: an attempt
+    that leaves the road after five barricades has passed all it met, not the road's.
+
+    `end_reasons[k]`: how attempt k ended ("collision", "off_road", ..., or
+    "rounds_completed"); `starts_m[k]`: its start station (default: estimated from the
+    first step). `layout`: a `workers.sim` Layout (its track gives the curvature).
+    """
     track = layout.track
     L = float(track.length_m)
     stations = np.asarray(layout.stations_m, dtype=np.float64)

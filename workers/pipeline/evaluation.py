@@ -258,7 +258,7 @@ def evaluate_policy(
     completed rounds on. `random_starts`: every attempt starts at a `random_start`.
     `std_scale`: stochastic driving with the policy's standard deviations times it.
     """
-    from workers.pipeline.barricades import attempt_outcomes, barricade_outcomes
+    from workers.pipeline.barricades import outcomes
     from workers.rl.evaluate import drive
 
     policy.eval()
@@ -272,8 +272,7 @@ def evaluate_policy(
     if layout is not None and hasattr(layout, "stations_m"):
         known = len(recorder.starts) == len(ends)
         starts = [s["station_m"] for s in recorder.starts] if known else None
-        rows = barricade_outcomes(trace, attempt, ends, layout, starts_m=starts)
-        attempts = attempt_outcomes(trace, attempt, ends, layout, starts_m=starts)
+        rows, attempts = outcomes(trace, attempt, ends, layout, starts_m=starts)
     m = band_measures(trace["station_in_lap"], trace["D"], trace["V"], band)
     agent_gp, comparison = None, None
     if fit_gp and done >= 2:

@@ -80,9 +80,9 @@ def barricades_curvature_png(
 ) -> Path:
     """Collisions against the road's local curvature: top, every barricade met, passed
     (green) or hit (red), at its |κ| and the agent's speed there, and each attempt that
-    left the road (black x, `attempts`: `workers.pipeline.barricades.attempt_outcomes`) at
-    the |κ| and speed where it did; bottom, the share hit per curvature bin with the
-    encounters counted (`workers.pipeline.barricades`)."""
+    left the road (black x; `attempts`: the attempt rows of
+    `workers.pipeline.barricades.outcomes`) at the |κ| and speed where it did; bottom, the
+    share hit per curvature bin with the encounters counted."""
     import matplotlib
 
     matplotlib.use("Agg")
