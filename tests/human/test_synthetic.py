@@ -2,7 +2,7 @@ import numpy as np
 
 from workers.human.expert import lane_keeping_rms, select_expert
 from workers.human.profiles import DEFAULT_PROFILES, STEADY
-from workers.human.synth import record_session
+from workers.human.synth import record_session, synthesize
 from workers.sim import get_layout, get_track
 
 
@@ -77,6 +77,15 @@ def test_same_seed_same_drives():
     c = record_session(STEADY, practice_rounds=0, rounds=1, seed=6)
     assert all(np.array_equal(a[0][k], b[0][k]) for k in a[0].samples)
     assert not np.array_equal(a[0]["D_m"], c[0]["D_m"])
+
+
+def test_sessions_in_processes_are_the_same_drives():
+    two = DEFAULT_PROFILES[:2]
+    kw = dict(track="gen314", layout="gaussian", layout_seed=1, practice_rounds=0, rounds=1)
+    serial, parallel = synthesize(two, **kw), synthesize(two, **kw, jobs=2)
+    assert [(d.driver, d.round) for d in parallel] == [(d.driver, d.round) for d in serial]
+    for a, b in zip(serial, parallel, strict=True):
+        assert all(np.array_equal(a[k], b[k]) for k in a.samples)
 
 
 def test_drives_any_track_and_layout():

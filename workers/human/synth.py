@@ -7,8 +7,11 @@ at 10 Hz). Everything recorded comes from the simulator stepping the driver's co
 
 from __future__ import annotations
 
+import os
 from collections.abc import Callable, Sequence
+from concurrent.futures.process import BrokenProcessPool
 from functools import cache
+from typing import Any
 
 import numpy as np
 
@@ -25,6 +28,7 @@ from workers.sim import DrivingEnv, get_layout, get_track
 
 Progress = Callable[[float, str], None]
 START_SPEED_FRACTION = 0.8  # the session starts rolling at this share of cruise speed
+DEFAULT_SESSION_JOBS = 2  # processes for the default experiment (4 sessions, a minute on 1 core)
 
 
 def record_session(
@@ -111,11 +115,22 @@ def synthesize(
     seed: int = 0,
     progress: Progress | None = None,
     lookahead_m: float | None = None,
+    jobs: int = 1,
 ) -> list[Drive]:
     """Sessions of every participant; participant i uses seed + i. `lookahead_m`: as in
-    `record_session` (None: the whole layout known)."""
-    out: list[Drive] = []
+    `record_session` (None: the whole layout known). `jobs` > 1: the sessions are driven in
+    that many spawned processes, the same drives (each session has its own seed); progress
+    is then told per finished participant. A pool that cannot start (a script that calls
+    this at import, without a main guard) falls back to one process."""
     n = len(participants)
+    if jobs > 1 and n > 1:
+        args = [(p, track, layout, layout_seed, practice_rounds, rounds, seed + i, None,
+                 lookahead_m) for i, p in enumerate(participants)]  # fmt: skip
+        try:
+            return _sessions_in_processes(args, min(jobs, n), progress)
+        except BrokenProcessPool:
+            pass
+    out: list[Drive] = []
     for i, profile in enumerate(participants):
 
         def part(frac: float, i: int = i, name: str = profile.name) -> None:
@@ -131,9 +146,27 @@ def synthesize(
     return out
 
 
+def _sessions_in_processes(
+    args: list[tuple[Any, ...]], jobs: int, progress: Progress | None
+) -> list[Drive]:
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+
+    ctx = multiprocessing.get_context("spawn")  # the caller may hold threads (torch, BLAS)
+    sessions: list[list[Drive]] = [[] for _ in args]
+    with ProcessPoolExecutor(jobs, mp_context=ctx) as pool:
+        futures = {pool.submit(record_session, *a): i for i, a in enumerate(args)}
+        for done, fut in enumerate(as_completed(futures), start=1):
+            i = futures[fut]
+            sessions[i] = fut.result()
+            if progress is not None:
+                progress(done / len(args), f"{args[i][0].name} done")
+    return [d for session in sessions for d in session]
+
+
 @cache
 def _default_session(seed: int) -> tuple[Drive, ...]:
-    return tuple(synthesize(seed=seed))
+    return tuple(synthesize(seed=seed, jobs=min(DEFAULT_SESSION_JOBS, os.cpu_count() or 1)))
 
 
 def default_session(seed: int = 0) -> list[Drive]:
