@@ -88,6 +88,19 @@ def test_sessions_in_processes_are_the_same_drives():
         assert all(np.array_equal(a[k], b[k]) for k in a.samples)
 
 
+def test_a_daemonic_process_drives_the_sessions_itself(monkeypatch):
+    import workers.human.synth as synth
+
+    def refuse(*args, **kwargs):
+        raise AssertionError("a daemonic process started a pool")
+
+    monkeypatch.setattr(synth, "_may_spawn", lambda: False)
+    monkeypatch.setattr(synth, "_sessions_in_processes", refuse)
+    two = DEFAULT_PROFILES[:2]
+    drives = synthesize(two, track="gen314", practice_rounds=0, rounds=1, jobs=2)
+    assert [d.driver for d in drives] == [p.name for p in two]
+
+
 def test_drives_any_track_and_layout():
     for track, layout in (("gen314", "gaussian"), ("gen314", "clusters"), ("paper", "alternating")):
         drives = record_session(STEADY, track, layout, layout_seed=1, practice_rounds=0, rounds=1)

@@ -120,10 +120,10 @@ def synthesize(
     """Sessions of every participant; participant i uses seed + i. `lookahead_m`: as in
     `record_session` (None: the whole layout known). `jobs` > 1: the sessions are driven in
     that many spawned processes, the same drives (each session has its own seed); progress
-    is then told per finished participant. A pool that cannot start (a script that calls
-    this at import, without a main guard) falls back to one process."""
+    is then told per finished participant. A daemonic process, or a pool that cannot start
+    (a script that calls this at import, without a main guard), drives them in this one."""
     n = len(participants)
-    if jobs > 1 and n > 1:
+    if jobs > 1 and n > 1 and _may_spawn():
         args = [(p, track, layout, layout_seed, practice_rounds, rounds, seed + i, None,
                  lookahead_m) for i, p in enumerate(participants)]  # fmt: skip
         try:
@@ -144,6 +144,13 @@ def synthesize(
         if progress is not None:
             progress((i + 1) / n, f"{profile.name} done")
     return out
+
+
+def _may_spawn() -> bool:
+    """A daemonic process may not have children (multiprocessing refuses it)."""
+    import multiprocessing
+
+    return not multiprocessing.current_process().daemon
 
 
 def _sessions_in_processes(
