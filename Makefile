@@ -13,9 +13,10 @@ PIP := .venv/bin/pip
 # The pages' libraries (uPlot, three.js), pinned by the lock file and served by the API.
 web/node_modules/.installed: web/package.json web/package-lock.json
 	cd web && npm ci --no-audit --no-fund --loglevel=error
-	# three.js's example loaders and physics wrappers fetch their code from CDNs; no page
-	# uses them (the API serves only three/build), so they are not kept.
-	rm -rf web/node_modules/three/examples/jsm/libs web/node_modules/three/examples/jsm/physics
+	# three.js's examples (loaders, exporters, webxr, physics, ...) fetch code from CDNs; no
+	# page uses them (the API serves only three/build), so only controls/ is kept (the static
+	# test proves that the API does not serve it).
+	find web/node_modules/three/examples/jsm -mindepth 1 -maxdepth 1 ! -name controls -exec rm -rf {} +
 	touch web/node_modules/.installed
 
 system:
