@@ -52,7 +52,7 @@ def test_a_trainer_refuses_an_env_of_the_wrong_state_size(tmp_path: Path) -> Non
     assert trainer.policy.obs_dim == trainer.env.single_observation_space.shape[0] == 317
 
 
-def test_train_with_lookahead_then_evaluate_rebuilds_the_state(
+def test_train_with_road_features_then_evaluate_rebuilds_the_state(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     ref = flat_reference(tmp_path / "ref.npz")
@@ -60,16 +60,16 @@ def test_train_with_lookahead_then_evaluate_rebuilds_the_state(
     rc = main([
         "train", "--steps", "512", "--out", str(run), "--reference", str(ref),
         "--num-envs", "8", "--set", "hidden_sizes=[32,32]", "--set", "batch_size=256",
-        "--lookahead-features", "--no-progress",
+        "--lookahead-features", "--curvature-preview", "--no-progress",
     ])  # fmt: skip
     assert rc == 0
     ckpt = run / "checkpoints" / "last.pt"
     policy, config, state = load_policy(ckpt)
-    assert config.lookahead_features and state["global_step"] == 512
-    assert policy.obs_dim == 317
+    assert config.lookahead_features and config.curvature_preview
+    assert state["global_step"] == 512 and policy.obs_dim == 317 + 6
     capsys.readouterr()
     # The evaluation env is built from the checkpoint's config: a 310-value state would
-    # not fit the policy's 317 inputs.
+    # not fit the policy's 323 inputs.
     assert main(["evaluate", str(ckpt), "--rounds", "1", "--json", "--no-scorecard"]) == 0
     out = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert out["rounds_completed"] == 0 and "speed_bias_kmh" in out

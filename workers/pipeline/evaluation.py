@@ -103,17 +103,20 @@ class EvalResult:
 def evaluation_env(
     track: str, layout: str, layout_seed: int | None, rounds: int,
     sensor_range_m: float | None = None, lookahead_features: bool = False,
+    curvature_preview: bool = False,
 ) -> Any:  # fmt: skip
     """The one-car env an evaluation drives: no reward, room for `rounds` rounds, and no
     autoreset (a crash ends an attempt; `workers.rl.evaluate.drive` starts the next).
     `sensor_range_m`: the field of view the policy learned with (default: the sim's);
-    `lookahead_features`: whether its state had the road data past the sensor (317 values)."""
+    `lookahead_features`: whether its state had the road data past the sensor (7 values),
+    `curvature_preview`: whether it had the curvature just ahead (6 values)."""
     import workers.sim as sim
 
     extra = {} if sensor_range_m is None else {"sensor_range_m": float(sensor_range_m)}
     return sim.BatchedDrivingEnv(
         1, track=track, layout=layout, layout_seed=layout_seed, max_rounds=rounds,
-        autoreset_mode="disabled", lookahead_features=bool(lookahead_features), **extra,
+        autoreset_mode="disabled", lookahead_features=bool(lookahead_features),
+        curvature_preview=bool(curvature_preview), **extra,
     )  # fmt: skip
 
 
@@ -393,10 +396,11 @@ def evaluate_checkpoint(
         experts = Path(cache_dir) / "experts" if cache_dir is not None else None
         band = road_band(*place, expert_seed=int(getattr(config, "expert_seed", 0)),
                          chosen_on=own, cache_dir=experts, progress=progress)  # fmt: skip
-    # The policy sees the world through the sensor (and the look-ahead) it learned with.
+    # The policy sees the world through the sensor (and the road features) it learned with.
     env = evaluation_env(track, layout, layout_seed, rounds,
                          getattr(config, "sensor_range_m", None),
-                         getattr(config, "lookahead_features", False))  # fmt: skip
+                         getattr(config, "lookahead_features", False),
+                         getattr(config, "curvature_preview", False))  # fmt: skip
     result = evaluate_policy(policy, env, band, rounds, mode, seed=seed, fit_gp=fit_gp,
                              random_starts=random_starts, std_scale=std_scale)  # fmt: skip
     if scorecard:

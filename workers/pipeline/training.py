@@ -50,6 +50,7 @@ def training_env(config: TrainConfig, reward_fn: Any, num_envs: int | None = Non
         autoreset_mode="disabled",
         sensor_range_m=config.sensor_range_m,
         lookahead_features=config.lookahead_features,
+        curvature_preview=config.curvature_preview,
     )
 
 
@@ -196,7 +197,8 @@ def pooled_setup(
     env = PooledDrivingEnv(config.num_envs, roads, rewards, w, config.max_rounds,
                            autoreset_mode="disabled",
                            sensor_range_m=config.sensor_range_m,
-                           lookahead_features=config.lookahead_features)  # fmt: skip
+                           lookahead_features=config.lookahead_features,
+                           curvature_preview=config.curvature_preview)  # fmt: skip
     record = {
         "roads": [r.key for r in roads],
         "weights": [float(x) for x in w],
@@ -263,19 +265,49 @@ def train(
         raise UserError("give either --resume (continue a run) or --init-policy (a new run)")
     trainer = setup_training(config, out_dir, expert=expert, meta=meta)
     if init_policy is not None:
-        load_policy_weights(trainer.policy, init_policy)
+        load_policy_weights(trainer.policy, init_policy, trainer.config)
     return run_trainer(trainer, callbacks, resume=resume)
 
 
-def load_policy_weights(policy: Any, checkpoint: str | Path) -> None:
-    """Copy a checkpoint's policy weights into `policy`, which must have the same shapes."""
+def load_policy_weights(
+    policy: Any, checkpoint: str | Path, config: TrainConfig | None = None
+) -> list[str]:
+    """Copy a checkpoint's policy weights into `policy`, which must have the same shapes,
+    except that this run's state may have inputs the checkpoint's lacks (road features that
+    are on here, `config`): their columns of the three networks' first layers start at
+    zero, so the policy acts exactly as the checkpoint's until it learns to use them.
+    Returns the names of those new inputs."""
     from workers.rl.checkpoint import load_checkpoint
+    from workers.rl.config import TrainConfig
+    from workers.sim.observation import state_names
 
     path = Path(checkpoint)
     if not path.is_file():
         raise UserError(f"no checkpoint at {path}; give a .pt file written by drivelab train")
-    weights = load_checkpoint(path)["model"]
+    state = load_checkpoint(path)
+    weights = dict(state["model"])
     mine = policy.state_dict()
+    added: list[str] = []
+    if config is not None:
+        theirs = TrainConfig.from_dict(state["config"])
+        old = state_names(theirs.lookahead_features, theirs.curvature_preview)
+        new = state_names(config.lookahead_features, config.curvature_preview)
+        dropped = [n for n in old if n not in new]
+        if dropped:
+            raise UserError(
+                f"{path.name}'s policy reads inputs this run's state lacks "
+                f"({', '.join(dropped[:3])}...): turn on the same lookahead_features / "
+                "curvature_preview as the checkpoint"
+            )
+        added = [n for n in new if n not in old]
+        if added:
+            cols = [new.index(n) for n in old]
+            for key, w in list(weights.items()):
+                # The first layer of each network: (hidden, inputs).
+                if key.endswith(".0.weight") and w.ndim == 2 and w.shape[1] == len(old):
+                    wide = w.new_zeros((w.shape[0], len(new)))
+                    wide[:, cols] = w
+                    weights[key] = wide
     wrong = sorted(
         k for k in set(mine) | set(weights)
         if k not in mine or k not in weights or mine[k].shape != weights[k].shape
@@ -286,3 +318,4 @@ def load_policy_weights(policy: Any, checkpoint: str | Path) -> None:
             "use the same policy, n_components and hidden_sizes as the checkpoint"
         )
     policy.load_state_dict(weights)
+    return added

@@ -164,7 +164,8 @@ def run_seed(args: argparse.Namespace, seed: int, out: Path, command: str) -> di
         trainer.load(args.resume)
     band = trainer.human_band
     eval_env = evaluation_env(config.track, config.layout, config.layout_seed, args.eval_rounds,
-                              config.sensor_range_m, config.lookahead_features)  # fmt: skip
+                              config.sensor_range_m, config.lookahead_features,
+                         config.curvature_preview)  # fmt: skip
     returns: list[float] = []
     switch = None
     if args.preset in SECOND_STAGES:
@@ -222,7 +223,8 @@ def run_seed(args: argparse.Namespace, seed: int, out: Path, command: str) -> di
     final: dict[str, Any] = {}
     results: dict[str, Any] = {}
     env = evaluation_env(config.track, config.layout, config.layout_seed, args.rounds,
-                         config.sensor_range_m, config.lookahead_features)  # fmt: skip
+                         config.sensor_range_m, config.lookahead_features,
+                         config.curvature_preview)  # fmt: skip
     for mode in ("deterministic", "stochastic"):
         res = evaluate_policy(trainer.policy, env, band, args.rounds, mode, seed=0)  # type: ignore[arg-type]
         comparison_png(res, band, out / f"comparison_{mode}.png", title=f"agent ({mode})")

@@ -30,10 +30,11 @@ FORMAT = "drivelab.ppo_mdn/1"
 
 
 def policy_from_config(config: TrainConfig) -> MDNActorCritic:
-    """The networks a config trains; the input is the env's state (310, 317 with the
-    look-ahead features; a checkpoint without the field is a 310-input one)."""
+    """The networks a config trains; the input is the env's state (310, + 7 with the
+    look-ahead features, + 6 with the curvature preview; a checkpoint without those fields
+    has neither)."""
     return MDNActorCritic(
-        obs_dim=state_size(config.lookahead_features),
+        obs_dim=state_size(config.lookahead_features, config.curvature_preview),
         n_components=config.n_components,
         hidden_sizes=config.hidden_sizes,
         max_variance=config.max_variance,

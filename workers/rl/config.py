@@ -57,6 +57,7 @@ class TrainConfig:
     max_rounds: int = 2  # truncation: two completed rounds
     sensor_range_m: float = RANGE_M  # the field of view: rays and obstacle features (paper: 300)
     lookahead_features: bool = False  # add curvature and next barricade beyond the sensor (317 in)
+    curvature_preview: bool = False  # add the road's curvature 0-250 m ahead of the car (6 more in)
     reward: RewardConfig = field(default_factory=lambda: RewardConfig(mode="stochastic"))
     reference_path: str | None = None  # HumanReference .npz or expert folder; None: build
     expert_seed: int = 0  # seed of the synthetic expert's session and of its GP sample paths

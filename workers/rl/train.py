@@ -75,7 +75,8 @@ class Trainer:
             raise ValueError(
                 f"env states have shape {space.shape} but the policy takes "
                 f"{self.policy.obs_dim} values; build the env with "
-                f"lookahead_features={config.lookahead_features}"
+                f"lookahead_features={config.lookahead_features} and "
+                f"curvature_preview={config.curvature_preview}"
             )
         self.optimizer = torch.optim.Adam(
             self.policy.parameters(), lr=config.learning_rate, eps=1e-5
@@ -165,7 +166,14 @@ class Trainer:
     def load(self, path: str | Path) -> None:
         state = load_checkpoint(path)
         saved = TrainConfig.from_dict(state["config"])
-        for key in ("policy", "n_components", "hidden_sizes", "num_envs", "lookahead_features"):
+        for key in (
+            "policy",
+            "n_components",
+            "hidden_sizes",
+            "num_envs",
+            "lookahead_features",
+            "curvature_preview",
+        ):
             if getattr(saved, key) != getattr(self.config, key):
                 raise ValueError(
                     f"checkpoint has {key}={getattr(saved, key)!r} but this run has "

@@ -39,8 +39,8 @@ class BatchedDrivingEnv(VectorEnv):
     reset by the following `step`), "same_step" (reset at once; `infos["final_obs"]`
     holds the last observation) or "disabled" (reset finished cars with `reset_mask`).
     Automatic resets use `autoreset_options` (for instance `{"random_start": True}`).
-    `sensor_range_m`: the field of view (paper: 300 m) and `lookahead_features` (road data
-    past it), as in `DrivingEnv`.
+    `sensor_range_m`: the field of view (paper: 300 m), `lookahead_features` (road data
+    past it) and `curvature_preview` (the curvature just ahead), as in `DrivingEnv`.
     """
 
     def __init__(
@@ -56,6 +56,7 @@ class BatchedDrivingEnv(VectorEnv):
         autoreset_options: dict[str, Any] | None = None,
         sensor_range_m: float = RANGE_M,
         lookahead_features: bool = False,
+        curvature_preview: bool = False,
     ) -> None:
         key = autoreset_mode.value if isinstance(autoreset_mode, AutoresetMode) else autoreset_mode
         if key not in _MODES:
@@ -66,10 +67,10 @@ class BatchedDrivingEnv(VectorEnv):
         self.autoreset_mode = _MODES[key]
         self.metadata = {"autoreset_mode": self.autoreset_mode}
         self.core = SimCore(num_envs, track, layout, layout_seed, reward_fn, max_rounds, sensor,
-                            sensor_range_m, lookahead_features)  # fmt: skip
+                            sensor_range_m, lookahead_features, curvature_preview)  # fmt: skip
         self.track, self.layout = self.core.track, self.core.layout
         self.num_envs = num_envs
-        low, high = state_bounds(self.core.lookahead_features)
+        low, high = state_bounds(self.core.lookahead_features, self.core.curvature_preview)
         self.single_observation_space = gym.spaces.Box(low, high, dtype=np.float32)
         self.single_action_space = gym.spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
         self.observation_space = batch_space(self.single_observation_space, num_envs)

@@ -23,6 +23,7 @@ from workers.sim.observation import (
     observe_serial,
     state_size,
 )
+from workers.sim.preview import PREVIEW_SIZE, curvature_preview
 from workers.sim.reward import RewardFn, StepBatch
 from workers.sim.sensor import (
     MAX_SENSOR_RANGE_M,
@@ -91,6 +92,7 @@ class SimCore:
         sensor: str = "analytic",
         sensor_range_m: float = RANGE_M,
         lookahead_features: bool = False,
+        curvature_preview: bool = False,
     ) -> None:
         if num_cars < 1:
             raise ValueError(f"num_cars must be at least 1, got {num_cars}")
@@ -115,7 +117,9 @@ class SimCore:
         self.sensor_range_m = float(sensor_range_m)
         # Road data past the sensor range appended to the state (workers.sim.lookahead).
         self.lookahead_features = bool(lookahead_features)
-        self.state_size = state_size(self.lookahead_features)
+        # The curvature just ahead appended after them (workers.sim.preview).
+        self.curvature_preview = bool(curvature_preview)
+        self.state_size = state_size(self.lookahead_features, self.curvature_preview)
         self.geometry = SensorGeometry.build(self.track, self.layout)
         self._cos_off = np.cos(RAY_OFFSETS_RAD)
         self._sin_off = np.sin(RAY_OFFSETS_RAD)
@@ -133,6 +137,7 @@ class SimCore:
         self.prev_obs = np.zeros((n, OBS_SIZE))
         self.rays = np.zeros((n, NUM_RAYS))
         self.lookahead = np.zeros((n, LOOKAHEAD_SIZE))
+        self.preview = np.zeros((n, PREVIEW_SIZE))
         self._poses = np.zeros((n, SUBSTEPS, 3))
         self._near = np.zeros((n, SUBSTEPS), dtype=np.bool_)
         self._centers = np.ascontiguousarray(self.layout.centers.reshape(-1, 2))
@@ -270,6 +275,8 @@ class SimCore:
                 self.track, self.layout.stations_m, self.layout.track_positions_m, station,
                 self.sensor_range_m,
             )  # fmt: skip
+        if self.curvature_preview:
+            self.preview[sel] = curvature_preview(self.track, station)
 
     def _observe_reference(self, mask: np.ndarray) -> None:
         """The benchmark's baseline: the same state, with one pymunk query per ray."""
@@ -296,14 +303,18 @@ class SimCore:
                 self.rays[i] = cast_rays_reference(query, self.x[i], self.y[i], self.h[i]) / RANGE_M
 
     def state(self) -> np.ndarray:
-        """(n, 310) float32: current observation, previous observation, rays; (n, 317) with
-        the look-ahead features after them."""
+        """(n, 310) float32: current observation, previous observation, rays; then the
+        look-ahead features (7) and the curvature preview (6) where they are on."""
         out = np.empty((self.n, self.state_size), dtype=np.float32)
         out[:, :OBS_SIZE] = self.obs
         out[:, OBS_SIZE : 2 * OBS_SIZE] = self.prev_obs
         out[:, 2 * OBS_SIZE : STATE_SIZE] = self.rays
+        col = STATE_SIZE
         if self.lookahead_features:
-            out[:, STATE_SIZE:] = self.lookahead
+            out[:, col : col + LOOKAHEAD_SIZE] = self.lookahead
+            col += LOOKAHEAD_SIZE
+        if self.curvature_preview:
+            out[:, col : col + PREVIEW_SIZE] = self.preview
         return out
 
     # --- stepping --------------------------------------------------------------------------

@@ -73,7 +73,8 @@ class DrivingEnv(gym.Env):
     `max_rounds` (2), `sensor` ("analytic"; "pymunk" is the slow reference),
     `sensor_range_m` (the field of view of the rays and obstacle features, paper: 300 m),
     `lookahead_features` (False; True appends 7 values of road data past the sensor range,
-    the state is then `Box(317,)`: see `workers.sim.lookahead`).
+    the state is then `Box(317,)`: see `workers.sim.lookahead`), `curvature_preview`
+    (False; True appends the curvature 0-250 m ahead, 6 values: `workers.sim.preview`).
 
     `info`: s (cumulative station, m), station_in_lap, lap, rounds_completed, D (m),
     V (km/h), x, y, heading (world, rad), rel_heading, steering, torque, steps,
@@ -92,12 +93,13 @@ class DrivingEnv(gym.Env):
         sensor: str = "analytic",
         sensor_range_m: float = RANGE_M,
         lookahead_features: bool = False,
+        curvature_preview: bool = False,
     ) -> None:
         self.core = SimCore(1, track, layout, layout_seed, reward_fn, max_rounds, sensor,
-                            sensor_range_m, lookahead_features)  # fmt: skip
+                            sensor_range_m, lookahead_features, curvature_preview)  # fmt: skip
         self.track = self.core.track
         self.layout = self.core.layout
-        low, high = state_bounds(self.core.lookahead_features)
+        low, high = state_bounds(self.core.lookahead_features, self.core.curvature_preview)
         self.observation_space = gym.spaces.Box(low, high, dtype=np.float32)
         self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
         self._ended = True

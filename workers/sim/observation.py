@@ -18,6 +18,8 @@ from straight ahead; all read -1 while the car is off the road.
 
 With the look-ahead option, 7 more values follow (indices 310-316, `workers.sim.lookahead`):
 the curvature at five stations past the sensor range and the next barricade beyond it.
+With the curvature preview, 6 more come last (`workers.sim.preview`): the curvature from
+the car's station to 250 m ahead. `state_names` lists the order.
 """
 
 from __future__ import annotations
@@ -26,7 +28,8 @@ import numba as nb
 import numpy as np
 
 from workers.sim.car import MAX_SPEED_KMH
-from workers.sim.lookahead import LOOKAHEAD_HIGH, LOOKAHEAD_LOW, LOOKAHEAD_SIZE
+from workers.sim.lookahead import LOOKAHEAD_HIGH, LOOKAHEAD_LOW, LOOKAHEAD_NAMES, LOOKAHEAD_SIZE
+from workers.sim.preview import PREVIEW_HIGH, PREVIEW_LOW, PREVIEW_NAMES, PREVIEW_SIZE
 from workers.sim.sensor import NUM_RAYS, cast_rays
 from workers.sim.track import HALF_ROAD_M, LANE_WIDTH_M, project_point
 
@@ -52,16 +55,40 @@ STATE_LOW = np.concatenate([OBS_LOW, OBS_LOW, -np.ones(NUM_RAYS, np.float32)])
 STATE_HIGH = np.concatenate([OBS_HIGH, OBS_HIGH, np.ones(NUM_RAYS, np.float32)])
 
 
-def state_size(lookahead_features: bool = False) -> int:
-    """Values in the state: 310, or 317 with the look-ahead features."""
-    return STATE_SIZE + (LOOKAHEAD_SIZE if lookahead_features else 0)
+def state_size(lookahead_features: bool = False, curvature_preview: bool = False) -> int:
+    """Values in the state: 310, plus 7 with the look-ahead features, plus 6 with the
+    curvature preview."""
+    return (
+        STATE_SIZE
+        + (LOOKAHEAD_SIZE if lookahead_features else 0)
+        + (PREVIEW_SIZE if curvature_preview else 0)
+    )
 
 
-def state_bounds(lookahead_features: bool = False) -> tuple[np.ndarray, np.ndarray]:
+def state_bounds(
+    lookahead_features: bool = False, curvature_preview: bool = False
+) -> tuple[np.ndarray, np.ndarray]:
     """(low, high) of every state value, for the observation space."""
-    if not lookahead_features:
-        return STATE_LOW, STATE_HIGH
-    return np.concatenate([STATE_LOW, LOOKAHEAD_LOW]), np.concatenate([STATE_HIGH, LOOKAHEAD_HIGH])
+    lows, highs = [STATE_LOW], [STATE_HIGH]
+    if lookahead_features:
+        lows.append(LOOKAHEAD_LOW)
+        highs.append(LOOKAHEAD_HIGH)
+    if curvature_preview:
+        lows.append(PREVIEW_LOW)
+        highs.append(PREVIEW_HIGH)
+    return np.concatenate(lows), np.concatenate(highs)
+
+
+def state_names(lookahead_features: bool = False, curvature_preview: bool = False) -> list[str]:
+    """The name of every state value in order (previous observation `prev_*`, rays
+    `ray_K`): what a policy's input columns mean, e.g. to widen one for new features."""
+    names = [*OBS_NAMES, *(f"prev_{n}" for n in OBS_NAMES)]
+    names += [f"ray_{k}" for k in range(NUM_RAYS)]
+    if lookahead_features:
+        names += LOOKAHEAD_NAMES
+    if curvature_preview:
+        names += PREVIEW_NAMES
+    return names
 
 
 @nb.njit(cache=True)

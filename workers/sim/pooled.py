@@ -51,7 +51,8 @@ class PooledDrivingEnv(VectorEnv):
     or an array of shape (num_envs,)), otherwise it is drawn from that car's own generator
     with probabilities `weights` (default uniform), so a seeded reset is reproducible.
     `reward_fns[r]` is road r's reward (None: reward 0). The other reset options, the
-    `reset_mask`, the autoreset modes, `sensor_range_m` and `lookahead_features` are those of
+    `reset_mask`, the autoreset modes, `sensor_range_m`, `lookahead_features` and
+    `curvature_preview` are those of
     `BatchedDrivingEnv`.
 
     `infos["road"]` gives each car's pool index; `roads[infos["road"][i]]` its road.
@@ -69,6 +70,7 @@ class PooledDrivingEnv(VectorEnv):
         autoreset_options: dict[str, Any] | None = None,
         sensor_range_m: float = RANGE_M,
         lookahead_features: bool = False,
+        curvature_preview: bool = False,
     ) -> None:
         if not roads:
             raise ValueError("the road pool is empty: give at least one road")
@@ -94,9 +96,10 @@ class PooledDrivingEnv(VectorEnv):
         self.sensor = sensor
         self.sensor_range_m = sensor_range_m
         self.lookahead_features = bool(lookahead_features)
+        self.curvature_preview = bool(curvature_preview)
         self._cores: list[SimCore | None] = [None] * n_roads
         self.core_of(0)  # fail early on a bad road or sensor name
-        low, high = state_bounds(self.lookahead_features)
+        low, high = state_bounds(self.lookahead_features, self.curvature_preview)
         self.single_observation_space = gym.spaces.Box(low, high, dtype=np.float32)
         self.single_action_space = gym.spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
         self.observation_space = batch_space(self.single_observation_space, num_envs)
@@ -113,7 +116,8 @@ class PooledDrivingEnv(VectorEnv):
             road = self.roads[r]
             core = SimCore(self.num_envs, road.track, road.layout, road.layout_seed,
                            self.reward_fns[r], self.max_rounds, self.sensor,
-                           self.sensor_range_m, self.lookahead_features)  # fmt: skip
+                           self.sensor_range_m, self.lookahead_features,
+                           self.curvature_preview)  # fmt: skip
             # A road's core steps only the few cars on that road: starting the threaded
             # kernel costs more than it saves there (README "Training for generalization").
             core._observe = observe_serial
@@ -157,7 +161,8 @@ class PooledDrivingEnv(VectorEnv):
         self._needs_reset[ids] = False
 
     def state(self) -> np.ndarray:
-        out = np.empty((self.num_envs, state_size(self.lookahead_features)), dtype=np.float32)
+        size = state_size(self.lookahead_features, self.curvature_preview)
+        out = np.empty((self.num_envs, size), dtype=np.float32)
         for r in np.unique(self.road):
             sel = self.road == r
             out[sel] = self.core_of(int(r)).state()[sel]
