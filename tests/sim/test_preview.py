@@ -5,23 +5,19 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from tests.sim.roads import bends_road
 from workers.sim import BatchedDrivingEnv, DrivingEnv
 from workers.sim.layouts import Layout
 from workers.sim.lookahead import LOOKAHEAD_SIZE
 from workers.sim.observation import STATE_SIZE, state_bounds, state_names, state_size
 from workers.sim.pooled import PooledDrivingEnv, Road
 from workers.sim.preview import PREVIEW_NAMES, PREVIEW_SIZE, curvature_preview
-from workers.sim.track import Arc, Straight, Track
+from workers.sim.track import Track
 
 
 @pytest.fixture(scope="module")
 def road() -> Track:
-    """Stations (m): straight 0-793, left 200 m 793-1107, straight -2297, left 60 m -2391,
-    straight -3391, left 200 m -3810, right 300 m -3967, straight -4767, left 200 m."""
-    return Track("test", [
-        Straight(None), Arc(200, 90), Straight(None), Arc(60, 90), Straight(1000),
-        Arc(200, 120), Arc(300, -30), Straight(800), Arc(200, 90),
-    ])  # fmt: skip
+    return bends_road()
 
 
 def test_the_preview_samples_the_curvature_ahead_scaled_and_signed(road: Track) -> None:
