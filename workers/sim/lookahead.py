@@ -35,6 +35,12 @@ LOOKAHEAD_LOW = np.array([-1.0] * len(LOOKAHEAD_OFFSETS_M) + [0.0, 0.0], dtype=n
 LOOKAHEAD_HIGH = np.ones(LOOKAHEAD_SIZE, dtype=np.float32)
 
 
+def scaled_curvature(track: Track, stations_m: np.ndarray) -> np.ndarray:
+    """The track's curvature at `stations_m` (any shape, wrapped) times CURVATURE_SCALE_M,
+    clipped to ±1: the scale of every curvature value in the state."""
+    return np.clip(track.curvature(stations_m) * CURVATURE_SCALE_M, -1.0, 1.0)
+
+
 def lookahead_features(
     track: Track,
     obstacle_stations_m: np.ndarray,
@@ -48,7 +54,7 @@ def lookahead_features(
     out = np.empty((len(s), LOOKAHEAD_SIZE))
     k = len(LOOKAHEAD_OFFSETS_M)
     where = s[:, None] + range_m + LOOKAHEAD_OFFSETS_M[None, :]
-    out[:, :k] = np.clip(track.curvature(where) * CURVATURE_SCALE_M, -1.0, 1.0)
+    out[:, :k] = scaled_curvature(track, where)
     ahead = (np.asarray(obstacle_stations_m)[None, :] - s[:, None]) % track.length_m
     beyond = ahead - range_m
     seen = (beyond >= 0.0) & (beyond <= LOOKAHEAD_BEYOND_M)

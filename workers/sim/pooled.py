@@ -97,6 +97,7 @@ class PooledDrivingEnv(VectorEnv):
         self.sensor_range_m = sensor_range_m
         self.lookahead_features = bool(lookahead_features)
         self.curvature_preview = bool(curvature_preview)
+        self.state_size = state_size(self.lookahead_features, self.curvature_preview)
         self._cores: list[SimCore | None] = [None] * n_roads
         self.core_of(0)  # fail early on a bad road or sensor name
         low, high = state_bounds(self.lookahead_features, self.curvature_preview)
@@ -161,8 +162,7 @@ class PooledDrivingEnv(VectorEnv):
         self._needs_reset[ids] = False
 
     def state(self) -> np.ndarray:
-        size = state_size(self.lookahead_features, self.curvature_preview)
-        out = np.empty((self.num_envs, size), dtype=np.float32)
+        out = np.empty((self.num_envs, self.state_size), dtype=np.float32)
         for r in np.unique(self.road):
             sel = self.road == r
             out[sel] = self.core_of(int(r)).state()[sel]

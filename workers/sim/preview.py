@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from workers.sim.lookahead import CURVATURE_SCALE_M
+from workers.sim.lookahead import scaled_curvature
 from workers.sim.track import Track
 
 PREVIEW_OFFSETS_M = np.array([0.0, 50.0, 100.0, 150.0, 200.0, 250.0])  # ahead of the car
@@ -35,5 +35,4 @@ PREVIEW_HIGH = np.ones(PREVIEW_SIZE, dtype=np.float32)
 def curvature_preview(track: Track, stations_m: np.ndarray) -> np.ndarray:
     """(n, PREVIEW_SIZE) scaled curvatures ahead of cars at `stations_m` (in the lap)."""
     s = np.asarray(stations_m, dtype=np.float64)
-    where = s[:, None] + PREVIEW_OFFSETS_M[None, :]
-    return np.clip(track.curvature(where) * CURVATURE_SCALE_M, -1.0, 1.0)
+    return scaled_curvature(track, s[:, None] + PREVIEW_OFFSETS_M[None, :])
