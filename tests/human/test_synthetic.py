@@ -101,6 +101,21 @@ def test_a_daemonic_process_drives_the_sessions_itself(monkeypatch):
     assert [d.driver for d in drives] == [p.name for p in two]
 
 
+def test_a_script_read_from_stdin_is_not_spawned(monkeypatch):
+    """Spawned children re-import the main script; `<stdin>` cannot be, so no pool."""
+    import sys
+    import types
+
+    import workers.human.synth as synth
+
+    monkeypatch.setitem(sys.modules, "__main__", types.SimpleNamespace(__file__="<stdin>"))
+    assert synth._may_spawn() is False
+    monkeypatch.setitem(sys.modules, "__main__", types.SimpleNamespace(__file__=__file__))
+    assert synth._may_spawn() is True
+    monkeypatch.setitem(sys.modules, "__main__", types.SimpleNamespace())  # python -c
+    assert synth._may_spawn() is True
+
+
 def test_drives_any_track_and_layout():
     for track, layout in (("gen314", "gaussian"), ("gen314", "clusters"), ("paper", "alternating")):
         drives = record_session(STEADY, track, layout, layout_seed=1, practice_rounds=0, rounds=1)

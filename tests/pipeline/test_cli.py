@@ -45,6 +45,7 @@ def test_training_flags_come_from_the_training_config() -> None:
         ["train", "--steps", "64", "--no-rsi", "--hidden-sizes", "8", "8", "--target-kl", "none",
          "--rsi-speed-kmh", "40", "50", "--mode", "deterministic",
          "--layout-pool", "paper17,alternating", "--layout-pool-weights", "1,3",
+         "--track-pool", "paper,gen314", "--track-pool-weights", "2,1",
          "--rsi-speed-mode", "expert"]
     )  # fmt: skip
     from workers.cli.train import config_from_args
@@ -54,6 +55,7 @@ def test_training_flags_come_from_the_training_config() -> None:
     assert cfg.target_kl is None and cfg.rsi_speed_kmh == (40.0, 50.0)
     assert cfg.reward.mode == "deterministic"
     assert cfg.layout_pool == ["paper17", "alternating"] and cfg.layout_pool_weights == [1.0, 3.0]
+    assert cfg.track_pool == ["paper", "gen314"] and cfg.track_pool_weights == [2.0, 1.0]
     assert cfg.rsi_speed_mode == "expert"
     with pytest.raises(SystemExit):  # argparse's one-line message, not a traceback
         build_parser().parse_args(["train", "--layout-pool-weights", "1,x"])

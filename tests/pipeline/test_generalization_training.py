@@ -93,6 +93,30 @@ def test_layout_weights_set_each_layouts_share_of_the_bank() -> None:
         TrainConfig(rsi_speed_mode="fast")  # type: ignore[arg-type]
 
 
+def test_track_weights_set_each_tracks_share_and_layouts_share_within_it() -> None:
+    config = TrainConfig(
+        track_pool=["paper", "gen314", "proc-0"], track_pool_weights=[2, 1, 1],
+        layout_pool=["paper17", "gaussian"], layout_pool_weights=[1, 3], layout_bank_seeds=3,
+    )  # fmt: skip
+    roads, weights = pool_roads(config)
+    track_share: dict[str, float] = {}
+    for road, w in zip(roads, weights, strict=True):
+        track_share[road.track] = track_share.get(road.track, 0.0) + w
+    assert track_share == pytest.approx({"paper": 0.5, "gen314": 0.25, "proc-0": 0.25})
+    got = dict(zip(roads, weights, strict=True))
+    assert got[Road("paper", "paper17")] == pytest.approx(0.5 * 0.25)
+    assert got[Road("proc-0", "gaussian", 1002)] == pytest.approx(0.25 * 0.75 / 3)
+    # without weights the tracks share equally, as before
+    equal = dict(zip(*pool_roads(TrainConfig(track_pool=["paper", "gen314"])), strict=True))
+    assert equal[Road("gen314", "paper17")] == pytest.approx(0.5)
+    with pytest.raises(UserError, match="one weight per track"):
+        TrainConfig(track_pool=["paper", "gen314"], track_pool_weights=[1.0])
+    with pytest.raises(UserError, match="one weight per track"):
+        TrainConfig(track_pool_weights=[1.0])  # no pool to weigh
+    with pytest.raises(UserError, match="track_pool_weights must all be positive"):
+        TrainConfig(track_pool=["paper", "gen314"], track_pool_weights=[1.0, -1.0])
+
+
 def test_expert_speed_starts_come_from_each_roads_expert(tmp_path: Path) -> None:
     trainer = trainer_for(tiny_config(rsi_speed_mode="expert"), tmp_path / "run")
     starts = trainer.rsi.sample(400, np.random.default_rng(0))

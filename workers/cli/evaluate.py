@@ -26,7 +26,7 @@ def register(subparsers: Any) -> None:
             "with --random-starts), then report completed rounds, collisions, barricades "
             "passed and hit, and the fraction of the agent's D and V points inside the "
             "expert's 99 % band. On another road than the checkpoint's the expert is the "
-            "synthetic one of that road (driven once and cached, minutes the first time)."
+            "synthetic one of that road (driven once and cached, about a minute the first time)."
         ),
     )
     # A mistake in the flags is one line, as every user mistake is (not usage + error).

@@ -147,9 +147,16 @@ def synthesize(
 
 
 def _may_spawn() -> bool:
-    """A daemonic process may not have children (multiprocessing refuses it)."""
+    """A daemonic process may not have children (multiprocessing refuses it), and a spawned
+    child re-imports the caller's main script: one read from stdin (`<stdin>`) cannot be,
+    and each child would print that traceback before the pool broke."""
     import multiprocessing
+    import os
+    import sys
 
+    main_file = getattr(sys.modules.get("__main__"), "__file__", None)
+    if main_file is not None and not os.path.exists(main_file):
+        return False
     return not multiprocessing.current_process().daemon
 
 

@@ -350,7 +350,7 @@ def evaluate_checkpoint(
 
     The band: on the checkpoint's own road the one it carries; on any other road the
     synthetic expert of that road (`workers.pipeline.road_expert`, driven once and cached
-    under `cache_dir`/experts, minutes the first time; `progress(fraction, text)` hears it).
+    under `cache_dir`/experts, about a minute the first time; `progress(fraction, text)` hears it).
     `random_starts`: every attempt starts at a random place (`random_start`).
     `human_band=False`: no band on another road (no expert driven; the band measures are
     NaN, collisions and barricades are counted as always).

@@ -57,8 +57,9 @@ def training_env(config: TrainConfig, reward_fn: Any, num_envs: int | None = Non
 # --- the road pool ----------------------------------------------------------------------
 def pool_roads(config: TrainConfig) -> tuple[list[Road], list[float]] | None:
     """The bank of roads a pooled training draws from, with each road's probability; None
-    without a pool. A track is drawn uniformly, then a layout, then one of its
-    `layout_bank_seeds` seeds (seeded generators only), so paper17 is not drowned by seeds."""
+    without a pool. A track is drawn (by `track_pool_weights`, else uniformly), then a layout
+    (by `layout_pool_weights`), then one of its `layout_bank_seeds` seeds (seeded generators
+    only, uniformly), so paper17 is not drowned by seeds."""
     from workers.sim.layouts import SEEDED_LAYOUTS
     from workers.sim.pooled import Road
 
@@ -68,9 +69,11 @@ def pool_roads(config: TrainConfig) -> tuple[list[Road], list[float]] | None:
     layouts = config.layout_pool or [config.layout]
     odds = config.layout_pool_weights or [1.0] * len(layouts)
     layout_p = [w / sum(odds) for w in odds]
+    track_odds = config.track_pool_weights or [1.0] * len(tracks)
+    track_p = [w / sum(track_odds) for w in track_odds]
     roads: list[Road] = []
     weights: list[float] = []
-    for track in tracks:
+    for track, p_track in zip(tracks, track_p, strict=True):
         for layout, p_layout in zip(layouts, layout_p, strict=True):
             if layout not in SEEDED_LAYOUTS:
                 seeds: list[int | None] = [None]
@@ -80,7 +83,7 @@ def pool_roads(config: TrainConfig) -> tuple[list[Road], list[float]] | None:
                 seeds = [LAYOUT_BANK_SEED0 + k for k in range(config.layout_bank_seeds)]
             for seed in seeds:
                 roads.append(Road(track, layout, seed))
-                weights.append(p_layout / (len(tracks) * len(seeds)))
+                weights.append(p_track * p_layout / len(seeds))
     return roads, weights
 
 
@@ -121,7 +124,7 @@ def pool_experts(
     progress: bool = True,
 ) -> list[Expert | None]:
     """One expert per road of the bank: `given` ones first, the run's own expert for its own
-    road, the cache, else built (minutes each: a progress bar shows it)."""
+    road, the cache, else built (seconds each on a quiet machine: a progress bar shows it)."""
     from tqdm import tqdm
 
     from workers.sim.pooled import Road

@@ -54,6 +54,7 @@ class TrainConfig:
     track_pool: list[str] | None = None  # tracks drawn anew each episode, e.g. paper,gen314
     layout_bank_seeds: int = 4  # seeds per generated layout of the pool (1000, 1001, ...)
     layout_pool_weights: list[float] | None = None  # odds of layout_pool's layouts; None: equal
+    track_pool_weights: list[float] | None = None  # odds of track_pool's tracks; None: equal
     max_rounds: int = 2  # truncation: two completed rounds
     sensor_range_m: float = RANGE_M  # the field of view: rays and obstacle features (paper: 300)
     lookahead_features: bool = False  # add curvature and next barricade beyond the sensor (317 in)
@@ -110,15 +111,8 @@ class TrainConfig:
             raise UserError(f"sensor_range_m must be within 10-{MAX_SENSOR_RANGE_M:.0f} m")
         if self.layout_bank_seeds < 1:
             raise UserError("layout_bank_seeds must be at least 1")
-        if self.layout_pool_weights is not None:
-            self.layout_pool_weights = [float(w) for w in self.layout_pool_weights]
-            if self.layout_pool is None or len(self.layout_pool_weights) != len(self.layout_pool):
-                raise UserError(
-                    "layout_pool_weights needs one weight per layout of layout_pool "
-                    f"({self.layout_pool}), e.g. [1, 3, 1, 1]"
-                )
-            if min(self.layout_pool_weights) <= 0.0:
-                raise UserError("layout_pool_weights must all be positive")
+        self.layout_pool_weights = _odds(self.layout_pool_weights, self.layout_pool, "layout")
+        self.track_pool_weights = _odds(self.track_pool_weights, self.track_pool, "track")
         if self.rsi_speed_mode not in RSI_SPEED_MODES:
             raise UserError(
                 f"unknown rsi_speed_mode {self.rsi_speed_mode!r}; use one of {RSI_SPEED_MODES}"
@@ -166,6 +160,21 @@ def _names(value: Any, field_name: str, known: tuple[str, ...]) -> list[str] | N
     if unknown:
         raise UserError(f"{field_name}: unknown {unknown}; choose from {', '.join(known)}")
     return list(dict.fromkeys(names))  # each name once, in the given order
+
+
+def _odds(weights: Any, pool: list[str] | None, what: str) -> list[float] | None:
+    """A pool's weights as floats, one per name of the pool and all positive; None stays."""
+    if weights is None:
+        return None
+    odds = [float(w) for w in (weights.split(",") if isinstance(weights, str) else weights)]
+    if pool is None or len(odds) != len(pool):
+        raise UserError(
+            f"{what}_pool_weights needs one weight per {what} of {what}_pool ({pool}), "
+            "e.g. [1, 3, 1, 1]"
+        )
+    if min(odds) <= 0.0:
+        raise UserError(f"{what}_pool_weights must all be positive")
+    return odds
 
 
 def parse_sets(items: list[str]) -> dict[str, Any]:
