@@ -72,15 +72,21 @@ def test_the_pool_is_none_without_pools_and_a_bank_with_them() -> None:
     assert weights[1] == pytest.approx(0.5 / 3)
 
 
+def shares(roads: list[Road], weights: list[float], by: str) -> dict[str, float]:
+    """The bank's probability summed per track or per layout."""
+    out: dict[str, float] = {}
+    for road, w in zip(roads, weights, strict=True):
+        out[getattr(road, by)] = out.get(getattr(road, by), 0.0) + w
+    return out
+
+
 def test_layout_weights_set_each_layouts_share_of_the_bank() -> None:
     config = TrainConfig(
         track_pool=["paper", "gen314"], layout_pool=["paper17", "alternating", "gaussian"],
         layout_pool_weights=[1, 2, 1], layout_bank_seeds=2,
     )  # fmt: skip
     roads, weights = pool_roads(config)
-    share: dict[str, float] = {}
-    for road, w in zip(roads, weights, strict=True):
-        share[road.layout] = share.get(road.layout, 0.0) + w
+    share = shares(roads, weights, "layout")
     assert share == pytest.approx({"paper17": 0.25, "alternating": 0.5, "gaussian": 0.25})
     assert np.isclose(sum(weights), 1.0)
     with pytest.raises(UserError, match="one weight per layout"):
@@ -99,9 +105,7 @@ def test_track_weights_set_each_tracks_share_and_layouts_share_within_it() -> No
         layout_pool=["paper17", "gaussian"], layout_pool_weights=[1, 3], layout_bank_seeds=3,
     )  # fmt: skip
     roads, weights = pool_roads(config)
-    track_share: dict[str, float] = {}
-    for road, w in zip(roads, weights, strict=True):
-        track_share[road.track] = track_share.get(road.track, 0.0) + w
+    track_share = shares(roads, weights, "track")
     assert track_share == pytest.approx({"paper": 0.5, "gen314": 0.25, "proc-0": 0.25})
     got = dict(zip(roads, weights, strict=True))
     assert got[Road("paper", "paper17")] == pytest.approx(0.5 * 0.25)
