@@ -13,15 +13,12 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
-import gymnasium as gym
 import numpy as np
-from gymnasium.vector import AutoresetMode, VectorEnv
-from gymnasium.vector.utils import batch_space
+from gymnasium.vector import AutoresetMode
 
-from workers.sim.batched import _MODES, _pick, reset_ids
+from workers.sim.cars_vector import CarsVectorEnv, pick
 from workers.sim.core import SimCore, StartState, StepResult
-from workers.sim.env import check_actions
-from workers.sim.observation import observe_serial, state_bounds, state_size
+from workers.sim.observation import observe_serial, state_size
 from workers.sim.reward import RewardFn
 from workers.sim.sensor import RANGE_M
 from workers.sim.start import start_from_options
@@ -44,7 +41,7 @@ class Road:
         return f"{self.track}__{self.layout}__{seed}"
 
 
-class PooledDrivingEnv(VectorEnv):
+class PooledDrivingEnv(CarsVectorEnv):
     """`num_envs` cars, each on one of `roads` (see `DrivingEnv` for spaces and ends).
 
     A car's road is drawn when it is reset: `reset(options={"road": idx})` names it (an int
@@ -74,12 +71,8 @@ class PooledDrivingEnv(VectorEnv):
     ) -> None:
         if not roads:
             raise ValueError("the road pool is empty: give at least one road")
-        key = autoreset_mode.value if isinstance(autoreset_mode, AutoresetMode) else autoreset_mode
-        if key not in _MODES:
-            raise ValueError(
-                f"unknown autoreset_mode {autoreset_mode!r}; "
-                "choose 'next_step', 'same_step' or 'disabled'"
-            )
+        self._setup(num_envs, autoreset_mode, autoreset_options, bool(lookahead_features),
+                    bool(curvature_preview))  # fmt: skip
         self.roads = list(roads)
         n_roads = len(self.roads)
         self.reward_fns = list(reward_fns) if reward_fns is not None else [None] * n_roads
@@ -89,9 +82,6 @@ class PooledDrivingEnv(VectorEnv):
         if w.shape != (n_roads,) or np.any(w < 0) or w.sum() <= 0:
             raise ValueError(f"weights must be {n_roads} non-negative numbers, not all 0")
         self.weights = w / w.sum()
-        self.autoreset_mode = _MODES[key]
-        self.metadata = {"autoreset_mode": self.autoreset_mode}
-        self.num_envs = num_envs
         self.max_rounds = max_rounds
         self.sensor = sensor
         self.sensor_range_m = sensor_range_m
@@ -100,14 +90,6 @@ class PooledDrivingEnv(VectorEnv):
         self.state_size = state_size(self.lookahead_features, self.curvature_preview)
         self._cores: list[SimCore | None] = [None] * n_roads
         self.core_of(0)  # fail early on a bad road or sensor name
-        low, high = state_bounds(self.lookahead_features, self.curvature_preview)
-        self.single_observation_space = gym.spaces.Box(low, high, dtype=np.float32)
-        self.single_action_space = gym.spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
-        self.observation_space = batch_space(self.single_observation_space, num_envs)
-        self.action_space = batch_space(self.single_action_space, num_envs)
-        self.autoreset_options = dict(autoreset_options or {})
-        self._rngs = [np.random.default_rng() for _ in range(num_envs)]
-        self._needs_reset = np.ones(num_envs, dtype=bool)
         self.road = np.zeros(num_envs, dtype=np.int64)  # each car's pool index
 
     def core_of(self, r: int) -> SimCore:
@@ -125,14 +107,6 @@ class PooledDrivingEnv(VectorEnv):
             self._cores[r] = core
         return core
 
-    def reset(
-        self, *, seed: int | list[int] | None = None, options: dict[str, Any] | None = None
-    ) -> tuple[np.ndarray, dict[str, Any]]:
-        options = dict(options or {})
-        ids = reset_ids(self._rngs, seed, options.pop("reset_mask", None))
-        self._reset_ids(ids, options)
-        return self.state(), self._infos(None)
-
     def _reset_ids(self, ids: np.ndarray, options: dict[str, Any]) -> None:
         if len(ids) == 0:
             return
@@ -145,13 +119,13 @@ class PooledDrivingEnv(VectorEnv):
                 # The road first, then the start, both from the car's own generator.
                 roads[i] = int(self._rngs[i].choice(len(self.roads), p=self.weights))
             else:
-                r = int(_pick({ROAD_OPTION: given}, int(i), self.num_envs)[ROAD_OPTION])
+                r = int(pick({ROAD_OPTION: given}, int(i), self.num_envs)[ROAD_OPTION])
                 if not 0 <= r < len(self.roads):
                     raise ValueError(f"road {r} is not in the pool (0..{len(self.roads) - 1})")
                 roads[i] = r
             core = self.core_of(int(roads[i]))
             starts[int(i)] = start_from_options(
-                _pick(options, int(i), self.num_envs), 1, self._rngs[i], core.track, core.clearance
+                pick(options, int(i), self.num_envs), 1, self._rngs[i], core.track, core.clearance
             )
         # Every start is checked before any car moves: a bad one changes nothing.
         for i in ids:
@@ -167,34 +141,6 @@ class PooledDrivingEnv(VectorEnv):
             sel = self.road == r
             out[sel] = self.core_of(int(r)).state()[sel]
         return out
-
-    def step(
-        self, actions: Any
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
-        acts = check_actions(actions, (self.num_envs, 2))
-        if self.autoreset_mode == AutoresetMode.NEXT_STEP:
-            resetting = self._needs_reset.copy()
-        else:
-            resetting = np.zeros(self.num_envs, dtype=bool)
-            if self.autoreset_mode == AutoresetMode.DISABLED and self._needs_reset.any():
-                raise RuntimeError(
-                    "some cars have finished: reset them with options={'reset_mask': ...}"
-                )
-        active = ~resetting
-        result = self._step_cores(acts, active)
-        done = result.terminated | result.truncated
-        infos = self._infos(result)
-        if resetting.any():
-            self._reset_ids(np.flatnonzero(resetting), self.autoreset_options)
-        obs = self.state()
-        if self.autoreset_mode == AutoresetMode.SAME_STEP and done.any():
-            infos["final_obs"] = obs.copy()
-            infos["_final_obs"] = done.copy()
-            self._reset_ids(np.flatnonzero(done), self.autoreset_options)
-            obs = self.state()
-        else:
-            self._needs_reset |= done
-        return obs, result.reward.copy(), result.terminated.copy(), result.truncated.copy(), infos
 
     def _step_cores(self, acts: np.ndarray, active: np.ndarray) -> StepResult:
         """Step each road's core with only its own active cars; merge the results by car."""
