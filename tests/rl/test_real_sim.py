@@ -134,16 +134,31 @@ def test_evaluate_pretrained_reproduces_its_benchmark() -> None:
 
 
 @pytest.mark.slow
-def test_bench_smoke(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+@pytest.mark.parametrize("best", ["last", "first"])
+def test_bench_smoke(
+    best: str, tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
     from workers.rl import bench
 
+    if best == "first":  # a validated policy from before the end: tested on its own
+        monkeypatch.setattr(bench, "best_point", lambda points: points[0])
+
     ref = flat_reference(tmp_path / "ref.npz")
-    rc = bench.main(["--minutes", "0.05", "--eval-every", "0.05", "--out", str(tmp_path / "b"),
-                     "--reference", str(ref), "--set", "hidden_sizes=[32,32]"])  # fmt: skip
+    rc = bench.main(["--minutes", "0.05", "--eval-every", "0.02", "--out", str(tmp_path / "b"),
+                     "--reference", str(ref), "--set", "hidden_sizes=[32,32]",
+                     "--no-scorecard"])  # fmt: skip
     assert rc == 0
     last = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
-    assert set(last) == {"minutes", "env_steps", "rounds_completed", "collisions", "D_in_band",
-                         "V_in_band", "speed_bias_kmh"}  # fmt: skip
+    keys = {"minutes", "env_steps", "rounds_completed", "collisions", "D_in_band", "V_in_band",
+            "speed_bias_kmh"}  # fmt: skip
+    assert set(last) == keys | {"validated", "seeds", "seed", "driver", "kind"}
+    assert set(last["validated"]) == keys  # the best validated policy, tested the same way
+    report = json.loads((tmp_path / "b" / "bench.json").read_text())
+    assert report["validated"]["minutes"] == report["best_point"]["minutes"]
+    if best == "first":
+        assert report["validated"]["env_steps"] == 0 < report["env_steps"]
+        first = report["curve"][0]  # the same policy and drive as that point, over --rounds
+        assert report["validated"]["rounds_completed"] == first["rounds_completed"]
     for name in ("learning_curve.png", "comparison_deterministic.png", "agent.pt", "bench.json"):
         assert (tmp_path / "b" / name).is_file()
 

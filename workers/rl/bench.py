@@ -14,9 +14,11 @@ bench.json, agent.pt (the final policy, with the command, seed and commit) and b
 `env_steps`, `rounds_completed`, `collisions`, `D_in_band`, `V_in_band`, `speed_bias_kmh`
 (the final deterministic evaluation against the checkpoint's band), the scorecard's
 `D_in_band_hetero`, `V_in_band_hetero`, `D_var_ratio_median`, `V_var_ratio_median`,
-`c2st_accuracy`, `scorecard_rank`, and `seeds` (one such object per seed). `--seeds N` trains
-N seeds one after the other (out/seed-K/ each) and adds `mean` and `range` over them; on a
-2-core machine side by side is not faster (one core per training).
+`c2st_accuracy`, `scorecard_rank`, `validated` (the same keys for the best validated policy,
+best_agent.pt, which takes the same 7-round test and scorecard: scorecard_validated.*) and
+`seeds` (one such object per seed). `--seeds N` trains N seeds one after the other
+(out/seed-K/ each) and adds `mean` and `range` over them (`validated_mean`,
+`validated_range` for the validated policies).
 
 Presets: `paper` and `paper-bf16` train with the paper's reward, `drivelab` (the default)
 with the drivelab reward and a KL limit, `two-stage` with the paper's reward until a
@@ -124,14 +126,28 @@ SEED_KEYS = ("minutes", "env_steps", "rounds_completed", "collisions", "D_in_ban
 
 
 def _across_seeds(rows: list[dict[str, Any]]) -> dict[str, Any]:
-    """Mean and range over the seeds of every numeric key."""
-    out: dict[str, Any] = {"mean": {}, "range": {}}
-    for k in SEED_KEYS:
-        vals = [r[k] for r in rows if isinstance(r.get(k), (int, float))]
-        if vals:
-            out["mean"][k] = sum(vals) / len(vals)
-            out["range"][k] = [min(vals), max(vals)]
+    """Mean and range over the seeds of every numeric key, of the final policies and of the
+    best validated ones (`validated_mean`, `validated_range`)."""
+    out: dict[str, Any] = {}
+    for prefix, seeds in (("", rows), ("validated_", [r.get("validated", {}) for r in rows])):
+        mean, span = out.setdefault(f"{prefix}mean", {}), out.setdefault(f"{prefix}range", {})
+        for k in SEED_KEYS:
+            vals = [r[k] for r in seeds if isinstance(r.get(k), (int, float))]
+            if vals:
+                mean[k] = sum(vals) / len(vals)
+                span[k] = [min(vals), max(vals)]
     return out
+
+
+def best_point(points: list[dict[str, Any]]) -> dict[str, Any]:
+    """The best validated evaluation point: no collision, most rounds, most D and V in band
+    (of the validation drive, not the test)."""
+
+    def validated(p: dict[str, Any]) -> tuple[bool, int, float]:
+        v = p["validation"]
+        return v["collisions"] == 0, v["rounds_completed"], v["D_in_band"] + v["V_in_band"]
+
+    return max(points, key=validated)
 
 
 def run_seed(args: argparse.Namespace, seed: int, out: Path, command: str) -> dict[str, Any]:
@@ -220,54 +236,63 @@ def run_seed(args: argparse.Namespace, seed: int, out: Path, command: str) -> di
                        metrics_rows=read_metrics(out / "metrics.jsonl"),
                        marks={"second stage": switch.switched["minutes"]}
                        if switch is not None and switch.switched else None)  # fmt: skip
-    final: dict[str, Any] = {}
-    results: dict[str, Any] = {}
     env = evaluation_env(config.track, config.layout, config.layout_seed, args.rounds,
                          config.sensor_range_m, config.lookahead_features,
                          config.curvature_preview)  # fmt: skip
-    for mode in ("deterministic", "stochastic"):
-        res = evaluate_policy(trainer.policy, env, band, args.rounds, mode, seed=0)  # type: ignore[arg-type]
-        comparison_png(res, band, out / f"comparison_{mode}.png", title=f"agent ({mode})")
-        final[mode] = res.summary()
-        results[mode] = res
+
+    def test_drives(policy: Any, name: str, pngs: bool) -> tuple[dict[str, Any], dict[str, Any]]:
+        """The test: `args.rounds` rounds in both modes; the summary per mode and the scores
+        (the deterministic drive's, then the scorecard's), its files named after `name`."""
+        final: dict[str, Any] = {}
+        results: dict[str, Any] = {}
+        for mode in ("deterministic", "stochastic"):
+            res = evaluate_policy(policy, env, band, args.rounds, mode, seed=0)  # type: ignore[arg-type]
+            if pngs:
+                comparison_png(res, band, out / f"comparison_{mode}.png", title=f"agent ({mode})")
+            final[mode] = res.summary()
+            results[mode] = res
+        det = final["deterministic"]
+        scores: dict[str, Any] = {k: det[k] for k in ("rounds_completed", "collisions",
+                                  "D_in_band", "V_in_band", "speed_bias_kmh")}  # fmt: skip
+        if not args.no_scorecard:
+            from workers.pipeline.scorecard import evaluation_scorecard, scorecard_png, table
+
+            label = f"agent seed {seed}" + ("" if name == "scorecard" else " validated")
+            flat, rows = evaluation_scorecard(
+                [(f"{label} (deterministic)", results["deterministic"]),
+                 (f"{label} (stochastic)", results["stochastic"])],
+                config.track, config.layout, config.layout_seed, config.expert_seed,
+            )  # fmt: skip
+            scores.update(flat)
+            scores["scorecard_rank"] = next(r["rank"] for r in rows if r["kind"] == "agent")
+            scores["scorecard"] = rows
+            (out / f"{name}.json").write_text(json.dumps(rows, indent=2))
+            (out / f"{name}.txt").write_text(table(rows) + "\n")
+            scorecard_png(rows, out / f"{name}.png", title=f"bench seed {seed} ({label})")
+        return final, scores
+
+    final, scores = test_drives(trainer.policy, "scorecard", pngs=True)
     agent = export_policy(ckpt, out / "agent.pt", meta)
 
-    def validated(p: dict[str, Any]) -> tuple[bool, int, float]:
-        v = p["validation"]
-        return v["collisions"] == 0, v["rounds_completed"], v["D_in_band"] + v["V_in_band"]
-
-    best = max(points, key=validated)
+    best = best_point(points)
     best_agent = export_policy(best["checkpoint"], out / "best_agent.pt",
                                {**meta, "evaluated_at_minutes": str(best["minutes"])})  # fmt: skip
-    det = final["deterministic"]
-    result = {
-        "minutes": round(trainer.elapsed_s / 60.0, 2),
-        "env_steps": trainer.global_step,
-        "rounds_completed": det["rounds_completed"],
-        "collisions": det["collisions"],
-        "D_in_band": det["D_in_band"],
-        "V_in_band": det["V_in_band"],
-        "speed_bias_kmh": det["speed_bias_kmh"],
-    }
-    if not args.no_scorecard:
-        from workers.pipeline.scorecard import evaluation_scorecard, scorecard_png, table
-
-        flat, rows = evaluation_scorecard(
-            [(f"agent seed {seed} (deterministic)", results["deterministic"]),
-             (f"agent seed {seed} (stochastic)", results["stochastic"])],
-            config.track, config.layout, config.layout_seed, config.expert_seed,
-        )  # fmt: skip
-        result.update(flat)
-        result["scorecard_rank"] = next(r["rank"] for r in rows if r["kind"] == "agent")
-        (out / "scorecard.json").write_text(json.dumps(rows, indent=2))
-        (out / "scorecard.txt").write_text(table(rows) + "\n")
-        scorecard_png(rows, out / "scorecard.png", title=f"bench seed {seed}")
-        report_rows: Any = rows
+    # The best validated policy takes the same test (README: the end of a run can be worse).
+    if best is points[-1]:
+        best_scores = scores
     else:
-        report_rows = None
+        from workers.rl.checkpoint import load_policy
+
+        best_scores = test_drives(load_policy(best_agent)[0], "scorecard_validated", False)[1]
+    report_rows = scores.pop("scorecard", None)
+    best_rows = best_scores.pop("scorecard", None) if best_scores is not scores else report_rows
+    result = {"minutes": round(trainer.elapsed_s / 60.0, 2), "env_steps": trainer.global_step,
+              **scores}  # fmt: skip
+    result["validated"] = {"minutes": best["minutes"], "env_steps": best["env_steps"],
+                           **best_scores}  # fmt: skip
     report = {**result, "final": final, "curve": points, "agent": str(agent),
               "best_agent": str(best_agent), "best_point": best, "meta": meta,
-              "scorecard": report_rows,
+              "scorecard": report_rows, "scorecard_validated": best_rows,
               "stage_switch": switch.switched if switch is not None else None}  # fmt: skip
     (out / "bench.json").write_text(json.dumps(report, indent=2))
     return {"seed": seed, "driver": f"agent seed {seed} (deterministic)", "kind": "agent",
