@@ -11,21 +11,24 @@ from workers.rl import bench_rows
 
 REPO = Path(__file__).resolve().parents[2]
 PRETRAINED = REPO / "workers" / "rl" / "pretrained"
-# (label in the README, committed benchmark folder)
+FASTER = "bench_det_gaussian_shaped_3seeds_2026-12-17"
+# (label in the README, committed benchmark folder, the validated policies' rows)
 COMMITTED = (
-    ("stochastic reward + mixture", "bench_two_stage_shaped_3seeds_2026-12-16"),
-    ("600 m sensor", "bench_fov_long_3seeds_2026-12-16"),
-    ("look-ahead features", "bench_fov_lookahead_3seeds_2026-12-16"),
-    ("single Gaussian", "bench_ablations_2026-12-17/single_gaussian"),
-    ("fixed batch", "bench_ablations_2026-12-17/fixed_batch"),
-    ("no RSI", "bench_ablations_2026-12-17/no_rsi"),
+    ("stochastic reward + mixture", "bench_two_stage_shaped_3seeds_2026-12-16", False),
+    ("600 m sensor", "bench_fov_long_3seeds_2026-12-16", False),
+    ("look-ahead features", "bench_fov_lookahead_3seeds_2026-12-16", False),
+    ("single Gaussian", "bench_ablations_2026-12-17/single_gaussian", False),
+    ("fixed batch", "bench_ablations_2026-12-17/fixed_batch", False),
+    ("no RSI", "bench_ablations_2026-12-17/no_rsi", False),
+    ("end of the run", FASTER, False),
+    ("best validated", FASTER, True),
 )
 
 
-@pytest.mark.parametrize(("label", "folder"), COMMITTED)
-def test_the_readme_rows_are_the_committed_runs(label: str, folder: str) -> None:
+@pytest.mark.parametrize(("label", "folder", "validated"), COMMITTED)
+def test_the_readme_rows_are_the_committed_runs(label: str, folder: str, validated: bool) -> None:
     readme = (REPO / "README.md").read_text()
-    rows = bench_rows.rows(label, PRETRAINED / folder)
+    rows = bench_rows.rows(label, PRETRAINED / folder, validated)
     assert len(rows) in (4, 6)  # 2 or 3 seeds x 2 modes
     for row in rows:
         assert row in readme, row
@@ -46,6 +49,19 @@ def _run(folder: Path, seed: int, switch: float | None) -> None:
     ]
     (folder / "bench.json").write_text(json.dumps(bench))
     (folder / "scorecard.json").write_text(json.dumps(card))
+
+
+def test_validated_rows_come_from_the_best_point(tmp_path: Path) -> None:
+    run = tmp_path / "b"
+    _run(run, 4, 8.0)
+    bench = json.loads((run / "bench.json").read_text())
+    bench["best_point"] = {"minutes": 24.05, "env_steps": 2_410_000}
+    (run / "bench.json").write_text(json.dumps(bench))
+    with pytest.raises(ValueError, match=r"scorecard_validated\.json is missing"):
+        bench_rows.rows("x", run, validated=True)
+    (run / "scorecard_validated.json").write_text((run / "scorecard.json").read_text())
+    row = bench_rows.rows("x", run, validated=True)[0]
+    assert row.startswith("| x, seed 4 | stochastic | 24.1 | 2.41 M | 8.00 | 7 |"), row
 
 
 def test_rows_of_a_seeds_folder_in_seed_order(tmp_path: Path, capsys) -> None:

@@ -5,7 +5,9 @@ wrote (bench.json and scorecard.json of each run):
 
 A folder is one run (bench.json in it) or a `--seeds N` run (seed-K/ folders). Each run
 gives two rows, its agent's stochastic and deterministic driving as its scorecard ranked
-them. Reads files only: no torch.
+them. `--validated`: the rows of each run's best validated policy instead
+(scorecard_validated.json; its minutes and env steps are those of the best point). Reads
+files only: no torch.
 """
 
 from __future__ import annotations
@@ -47,27 +49,29 @@ def agent_row(card: list[dict[str, Any]], mode: str) -> dict[str, Any]:
     raise ValueError(f"no agent ({mode}) row in the scorecard")
 
 
-def rows(label: str, folder: Path) -> list[str]:
+def rows(label: str, folder: Path, validated: bool = False) -> list[str]:
     runs = run_folders(folder)
     if not runs:
         raise ValueError(f"{folder}: no bench.json in it or in its seed-K/ folders")
     out = []
     for run in runs:
         bench = json.loads((run / "bench.json").read_text())
-        card_file = run / "scorecard.json"
+        card_file = run / ("scorecard_validated.json" if validated else "scorecard.json")
         if not card_file.is_file():
-            raise ValueError(f"{card_file} is missing: the run had --no-scorecard")
+            why = "the best point was the end" if validated else "the run had --no-scorecard"
+            raise ValueError(f"{card_file} is missing: {why}")
         card = json.loads(card_file.read_text())
         seed = run_seed(run, bench)
         name = label if seed is None else f"{label}, seed {seed}"
         switch = (bench.get("stage_switch") or {}).get("minutes")
+        when = bench["best_point"] if validated else bench
         for mode in MODES:
             r = agent_row(card, mode)
             cells = [
                 name,
                 mode,
-                f"{bench['minutes']:.1f}",
-                f"{bench['env_steps'] / 1e6:.2f} M",
+                f"{when['minutes']:.1f}",
+                f"{when['env_steps'] / 1e6:.2f} M",
                 "—" if switch is None else f"{switch:.2f}",
                 r["rounds_completed"],
                 r["collisions"],
@@ -91,13 +95,16 @@ def main(argv: list[str] | None = None) -> int:
     )
     p.add_argument("pairs", nargs="+", metavar="LABEL DIR", help="a label and a bench folder")
     p.add_argument("--no-header", action="store_true", help="rows only")
+    p.add_argument(
+        "--validated", action="store_true", help="the best validated policies' rows instead"
+    )
     args = p.parse_args(argv)
     if len(args.pairs) % 2:
         p.error("give LABEL DIR pairs, e.g. 'single Gaussian' out/bench17gauss")
     lines = [] if args.no_header else [HEADER, "|" + "---|" * HEADER.count(" | ") + "---|"]
     for label, folder in zip(args.pairs[::2], args.pairs[1::2], strict=True):
         try:
-            lines += rows(label, Path(folder))
+            lines += rows(label, Path(folder), args.validated)
         except KeyError as exc:
             where = "its bench.json or scorecard.json (written by python -m workers.rl.bench)"
             print(f"bench_rows: {folder}: no {exc} in {where}", file=sys.stderr)
