@@ -117,6 +117,8 @@ def test_track_weights_set_each_tracks_share_and_layouts_share_within_it() -> No
         TrainConfig(track_pool=["paper", "gen314"], track_pool_weights=[1.0])
     with pytest.raises(UserError, match="one weight per track"):
         TrainConfig(track_pool_weights=[1.0])  # no pool to weigh
+    with pytest.raises(UserError, match="track_pool_weights must be numbers"):
+        TrainConfig(track_pool=["paper", "gen314"], track_pool_weights=["1", "x"])
     with pytest.raises(UserError, match="track_pool_weights must all be positive"):
         TrainConfig(track_pool=["paper", "gen314"], track_pool_weights=[1.0, -1.0])
 

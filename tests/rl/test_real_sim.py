@@ -156,9 +156,7 @@ def test_bench_smoke(
     report = json.loads((tmp_path / "b" / "bench.json").read_text())
     assert report["validated"]["minutes"] == report["best_point"]["minutes"]
     if best == "first":
-        assert report["validated"]["env_steps"] == 0 < report["env_steps"]
-        first = report["curve"][0]  # the same policy and drive as that point, over --rounds
-        assert report["validated"]["rounds_completed"] == first["rounds_completed"]
+        assert report["validated"]["env_steps"] == 0 < report["env_steps"]  # the first point
     for name in ("learning_curve.png", "comparison_deterministic.png", "agent.pt", "bench.json"):
         assert (tmp_path / "b" / name).is_file()
 

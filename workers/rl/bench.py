@@ -268,7 +268,8 @@ def run_seed(args: argparse.Namespace, seed: int, out: Path, command: str) -> di
             scores["scorecard"] = rows
             (out / f"{name}.json").write_text(json.dumps(rows, indent=2))
             (out / f"{name}.txt").write_text(table(rows) + "\n")
-            scorecard_png(rows, out / f"{name}.png", title=f"bench seed {seed} ({label})")
+            title = f"bench seed {seed}" + ("" if name == "scorecard" else ", best validated")
+            scorecard_png(rows, out / f"{name}.png", title=title)
         return final, scores
 
     final, scores = test_drives(trainer.policy, "scorecard", pngs=True)

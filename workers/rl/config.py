@@ -166,7 +166,10 @@ def _odds(weights: Any, pool: list[str] | None, what: str) -> list[float] | None
     """A pool's weights as floats, one per name of the pool and all positive; None stays."""
     if weights is None:
         return None
-    odds = [float(w) for w in (weights.split(",") if isinstance(weights, str) else weights)]
+    try:
+        odds = [float(w) for w in (weights.split(",") if isinstance(weights, str) else weights)]
+    except (TypeError, ValueError):
+        raise UserError(f"{what}_pool_weights must be numbers, e.g. [1, 3, 1, 1]") from None
     if pool is None or len(odds) != len(pool):
         raise UserError(
             f"{what}_pool_weights needs one weight per {what} of {what}_pool ({pool}), "
