@@ -114,6 +114,20 @@ def test_cli_resume_continues_the_step_count(trained: Path, tmp_path: Path) -> N
     assert rows[0]["update"] == 3 and rows[-1]["global_step"] == 1536
 
 
+def test_cli_resume_refuses_a_time_budget_the_checkpoint_has_used(
+    trained: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """--minutes counts the checkpoint's own training time: a budget it has already used
+    is one line that says so, not a run that trains nothing."""
+    ckpt = trained / "checkpoints" / "last.pt"
+    rc = main(["train", "--resume", str(ckpt), "--minutes", "0.00001", "--steps", "1536",
+               "--out", str(tmp_path / "r"), "--no-progress"])  # fmt: skip
+    assert rc == 2
+    err = capsys.readouterr().err.strip()
+    assert "has already trained" in err and "--minutes" in err and len(err.splitlines()) == 1
+    assert not (tmp_path / "r" / "metrics.jsonl").exists()
+
+
 def test_evaluate_pretrained_reproduces_its_benchmark() -> None:
     """The shipped agent, driven as the benchmark drove it at its last evaluation point (the
     final policy, deterministic, 2 rounds from the start line), gives the numbers recorded

@@ -55,7 +55,8 @@ def register(subparsers: Any) -> None:
         "--minutes",
         type=float,
         default=None,
-        help="stop after this much training time (evaluation not counted), or at --steps",
+        help="stop once the run has trained this many minutes in all (evaluation not "
+        "counted; a resumed run counts its checkpoint's minutes), or at --steps",
     )
     p.add_argument(
         "--set",
@@ -137,6 +138,16 @@ def handle(args: argparse.Namespace) -> int:
     if args.minutes is not None:
         if args.minutes <= 0:
             raise UserError("--minutes must be positive, e.g. --minutes 30")
+        if args.resume is not None:
+            from workers.rl.checkpoint import load_checkpoint
+
+            done_min = float(load_checkpoint(args.resume).get("elapsed_s", 0.0)) / 60.0
+            if done_min >= args.minutes:
+                raise UserError(
+                    f"{args.resume} has already trained {done_min:.1f} min, so --minutes "
+                    f"{args.minutes:g} leaves nothing to do: the budget counts the checkpoint's "
+                    f"time; give more, e.g. --minutes {done_min + 30:.0f}"
+                )
         callbacks.append(TimeBudget(args.minutes))
     try:
         summary = train(config, args.out, callbacks=callbacks, resume=args.resume, meta=meta,
