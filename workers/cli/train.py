@@ -84,15 +84,19 @@ def register(subparsers: Any) -> None:
     p.set_defaults(func=handle, config_fields=names)
 
 
-def config_from_args(args: argparse.Namespace) -> Any:
+def config_from_args(args: argparse.Namespace, resumed: dict[str, Any] | None = None) -> Any:
+    """The run's TrainConfig: the --resume checkpoint's (`resumed`, its loaded state, or
+    read here), then the given flags."""
     from workers.rewards.config import RewardConfig
     from workers.rl.config import TrainConfig, parse_sets
 
     values: dict[str, Any] = {}
     if args.resume is not None:
-        from workers.rl.checkpoint import load_checkpoint
+        if resumed is None:
+            from workers.rl.checkpoint import load_checkpoint
 
-        values = dict(load_checkpoint(args.resume)["config"])
+            resumed = load_checkpoint(args.resume)
+        values = dict(resumed["config"])
     values.update(given_values(args, args.config_fields))
     if "reference_path" in values and values["reference_path"] is not None:
         values["reference_path"] = str(values["reference_path"])
@@ -117,7 +121,22 @@ def handle(args: argparse.Namespace) -> int:
     from workers.pipeline.training import train
     from workers.rl.callbacks import FunctionCallback, TimeBudget
 
-    config = config_from_args(args)
+    resumed = None
+    if args.resume is not None:
+        from workers.rl.checkpoint import load_checkpoint
+
+        resumed = load_checkpoint(args.resume)
+    config = config_from_args(args, resumed)
+    if args.minutes is not None:
+        if args.minutes <= 0:
+            raise UserError("--minutes must be positive, e.g. --minutes 30")
+        done_min = float(resumed.get("elapsed_s", 0.0)) / 60.0 if resumed is not None else 0.0
+        if done_min >= args.minutes:
+            raise UserError(
+                f"{args.resume} has already trained {done_min:.1f} min, so --minutes "
+                f"{args.minutes:g} leaves nothing to do: the budget counts the checkpoint's "
+                f"time; give more, e.g. --minutes {done_min + 30:.0f}"
+            )
     meta = {"command": shlex.join(["drivelab", *sys.argv[1:]]), "seed": str(config.seed)}
     bar = None if args.no_progress else tqdm(total=config.total_steps, unit="step", smoothing=0.1)
 
@@ -136,18 +155,6 @@ def handle(args: argparse.Namespace) -> int:
 
     callbacks: list[Any] = [FunctionCallback(on_update=on_update)]
     if args.minutes is not None:
-        if args.minutes <= 0:
-            raise UserError("--minutes must be positive, e.g. --minutes 30")
-        if args.resume is not None:
-            from workers.rl.checkpoint import load_checkpoint
-
-            done_min = float(load_checkpoint(args.resume).get("elapsed_s", 0.0)) / 60.0
-            if done_min >= args.minutes:
-                raise UserError(
-                    f"{args.resume} has already trained {done_min:.1f} min, so --minutes "
-                    f"{args.minutes:g} leaves nothing to do: the budget counts the checkpoint's "
-                    f"time; give more, e.g. --minutes {done_min + 30:.0f}"
-                )
         callbacks.append(TimeBudget(args.minutes))
     try:
         summary = train(config, args.out, callbacks=callbacks, resume=args.resume, meta=meta,

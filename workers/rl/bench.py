@@ -240,39 +240,43 @@ def run_seed(args: argparse.Namespace, seed: int, out: Path, command: str) -> di
                          config.sensor_range_m, config.lookahead_features,
                          config.curvature_preview)  # fmt: skip
 
-    def test_drives(policy: Any, name: str, pngs: bool) -> tuple[dict[str, Any], dict[str, Any]]:
-        """The test: `args.rounds` rounds in both modes; the summary per mode and the scores
-        (the deterministic drive's, then the scorecard's), its files named after `name`."""
+    def test_drives(
+        policy: Any, validated: bool
+    ) -> tuple[dict[str, Any], dict[str, Any], list[dict[str, Any]] | None]:
+        """The test: `args.rounds` rounds in both modes. The summary per mode, the scores (the
+        deterministic drive's, then the scorecard's) and the scorecard's rows; files named
+        scorecard[_validated].*, the comparison figures for the final policy only."""
         final: dict[str, Any] = {}
         results: dict[str, Any] = {}
         for mode in ("deterministic", "stochastic"):
             res = evaluate_policy(policy, env, band, args.rounds, mode, seed=0)  # type: ignore[arg-type]
-            if pngs:
+            if not validated:
                 comparison_png(res, band, out / f"comparison_{mode}.png", title=f"agent ({mode})")
             final[mode] = res.summary()
             results[mode] = res
         det = final["deterministic"]
         scores: dict[str, Any] = {k: det[k] for k in ("rounds_completed", "collisions",
                                   "D_in_band", "V_in_band", "speed_bias_kmh")}  # fmt: skip
-        if not args.no_scorecard:
-            from workers.pipeline.scorecard import evaluation_scorecard, scorecard_png, table
+        if args.no_scorecard:
+            return final, scores, None
+        from workers.pipeline.scorecard import evaluation_scorecard, scorecard_png, table
 
-            label = f"agent seed {seed}" + ("" if name == "scorecard" else " validated")
-            flat, rows = evaluation_scorecard(
-                [(f"{label} (deterministic)", results["deterministic"]),
-                 (f"{label} (stochastic)", results["stochastic"])],
-                config.track, config.layout, config.layout_seed, config.expert_seed,
-            )  # fmt: skip
-            scores.update(flat)
-            scores["scorecard_rank"] = next(r["rank"] for r in rows if r["kind"] == "agent")
-            scores["scorecard"] = rows
-            (out / f"{name}.json").write_text(json.dumps(rows, indent=2))
-            (out / f"{name}.txt").write_text(table(rows) + "\n")
-            title = f"bench seed {seed}" + ("" if name == "scorecard" else ", best validated")
-            scorecard_png(rows, out / f"{name}.png", title=title)
-        return final, scores
+        label = f"agent seed {seed}" + (" validated" if validated else "")
+        flat, rows = evaluation_scorecard(
+            [(f"{label} (deterministic)", results["deterministic"]),
+             (f"{label} (stochastic)", results["stochastic"])],
+            config.track, config.layout, config.layout_seed, config.expert_seed,
+        )  # fmt: skip
+        scores.update(flat)
+        scores["scorecard_rank"] = next(r["rank"] for r in rows if r["kind"] == "agent")
+        name = "scorecard_validated" if validated else "scorecard"
+        (out / f"{name}.json").write_text(json.dumps(rows, indent=2))
+        (out / f"{name}.txt").write_text(table(rows) + "\n")
+        title = f"bench seed {seed}" + (", best validated" if validated else "")
+        scorecard_png(rows, out / f"{name}.png", title=title)
+        return final, scores, rows
 
-    final, scores = test_drives(trainer.policy, "scorecard", pngs=True)
+    final, scores, report_rows = test_drives(trainer.policy, validated=False)
     agent = export_policy(ckpt, out / "agent.pt", meta)
 
     best = best_point(points)
@@ -280,13 +284,11 @@ def run_seed(args: argparse.Namespace, seed: int, out: Path, command: str) -> di
                                {**meta, "evaluated_at_minutes": str(best["minutes"])})  # fmt: skip
     # The best validated policy takes the same test (README: the end of a run can be worse).
     if best is points[-1]:
-        best_scores = scores
+        best_scores, best_rows = scores, report_rows
     else:
         from workers.rl.checkpoint import load_policy
 
-        best_scores = test_drives(load_policy(best_agent)[0], "scorecard_validated", False)[1]
-    report_rows = scores.pop("scorecard", None)
-    best_rows = best_scores.pop("scorecard", None) if best_scores is not scores else report_rows
+        _, best_scores, best_rows = test_drives(load_policy(best_agent)[0], validated=True)
     result = {"minutes": round(trainer.elapsed_s / 60.0, 2), "env_steps": trainer.global_step,
               **scores}  # fmt: skip
     result["validated"] = {"minutes": best["minutes"], "env_steps": best["env_steps"],
