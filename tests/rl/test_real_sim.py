@@ -175,6 +175,19 @@ def test_bench_smoke(
         assert (tmp_path / "b" / name).is_file()
 
 
+def test_bench_refuses_an_annealed_stage_that_would_start_after_the_budget(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from workers.rl import bench
+
+    with pytest.raises(SystemExit) as exit_info:
+        bench.main(["--preset", "two-stage-annealed", "--minutes", "10", "--switch-by", "12",
+                    "--out", str(tmp_path / "b")])  # fmt: skip
+    assert exit_info.value.code == 2
+    assert "--switch-by (12) must be less than --minutes (10)" in capsys.readouterr().err
+    assert not (tmp_path / "b").exists()
+
+
 def test_cli_init_policy_starts_a_new_run_from_the_weights(trained: Path, tmp_path: Path) -> None:
     """A fine-tune: the new run's first policy is the given checkpoint's, its steps start at 0,
     and --minutes stops it early."""

@@ -68,3 +68,45 @@ def test_a_stage_refuses_what_it_may_not_change() -> None:
         Stage(None, {"num_envs": 8})
     with pytest.raises(UserError, match="unknown reward preset"):
         Stage("nonsense")
+
+
+def test_the_time_decay_runs_from_its_start_to_zero_at_its_end() -> None:
+    cfg = small_config(lr_decay_start_minutes=10.0, lr_decay_end_minutes=30.0)
+    assert [cfg.lr_decay_factor(m) for m in (0.0, 10.0, 20.0, 30.0, 40.0)] == [1, 1, 0.5, 0, 0]
+    assert small_config(lr_decay_end_minutes=20.0).lr_decay_factor(5.0) == pytest.approx(0.75)
+    assert small_config().lr_decay_factor(1e6) == 1.0
+    with pytest.raises(UserError, match="needs lr_decay_end_minutes"):
+        small_config(lr_decay_start_minutes=1.0)
+    with pytest.raises(UserError, match="must be after"):
+        small_config(lr_decay_start_minutes=5.0, lr_decay_end_minutes=5.0)
+
+
+DECAYING = Stage("drivelab", {"learning_rate": 1e-4, "lr_decay_end_minutes": 4.0})
+
+
+def test_a_decaying_stage_decays_from_the_switch_and_a_resume_keeps_its_start(
+    tmp_path: Path,
+) -> None:
+    trainer = make_toy_trainer(paper_config(), tmp_path / "a")
+    trainer.elapsed_s = 120.0  # the switch comes at 2 minutes of training
+    StageSwitch(DECAYING, by_minutes=60.0).offer(trainer, ready=True)
+    assert trainer.config.lr_decay_start_minutes == 2.0
+    rows: list[dict] = []
+    trainer.elapsed_s = 180.0  # halfway from the switch to the end
+    trainer.run(until_step=trainer.global_step + 1,
+                callbacks=[FunctionCallback(on_update=lambda t, r: rows.append(r))])  # fmt: skip
+    assert rows[0]["charts/learning_rate"] == pytest.approx(0.5e-4)
+    ckpt = trainer.save()
+
+    resumed = make_toy_trainer(paper_config(), tmp_path / "b")
+    resumed.load(ckpt)
+    resumed.run(until_step=resumed.global_step + 1, callbacks=[StageSwitch(DECAYING, 60.0)])
+    assert resumed.config.lr_decay_start_minutes == 2.0  # not the resume's 3 minutes
+    assert resumed.config.lr_decay_end_minutes == 4.0
+
+
+def test_a_decaying_stage_that_starts_after_its_end_is_refused(tmp_path: Path) -> None:
+    trainer = make_toy_trainer(paper_config(), tmp_path)
+    trainer.elapsed_s = 300.0
+    with pytest.raises(UserError, match="after its step size should be 0"):
+        StageSwitch(DECAYING, by_minutes=60.0).offer(trainer, ready=True)

@@ -25,7 +25,9 @@ with the drivelab reward and a KL limit, `two-stage` with the paper's reward unt
 validation drive completes its rounds without a collision (at the latest after
 `--switch-by` minutes) and then with the drivelab reward, Adam 1e-4 and a KL limit of 0.02
 (`stage_switch` in bench.json says when and why); `two-stage-shaped` the same with the
-speed-shaping term in the second stage (reward preset `shaped`).
+speed-shaping term in the second stage (reward preset `shaped`); `two-stage-annealed` the
+same as `two-stage-shaped` with the second stage's step size decaying linearly to 0 at the
+end of `--minutes` (the speed drifted in the second stage: README, Learning).
 """
 
 from __future__ import annotations
@@ -55,15 +57,22 @@ PRESETS: dict[str, dict[str, Any]] = {
     "two-stage": {},
     # The same, with the speed-shaping term in the second stage (reward preset `shaped`).
     "two-stage-shaped": {},
+    # The same, the second stage's step size decaying linearly from the switch to 0 at the
+    # end of the budget.
+    "two-stage-annealed": {},
 }
 # The reward preset (workers.rewards.config) each bench preset trains with (first stage).
 REWARD_PRESETS = {"paper": "paper", "paper-bf16": "paper", "drivelab": "drivelab",
-                  "two-stage": "paper", "two-stage-shaped": "paper"}  # fmt: skip
+                  "two-stage": "paper", "two-stage-shaped": "paper",
+                  "two-stage-annealed": "paper"}  # fmt: skip
 # The second stage of a preset, if it has one: the reward preset and the step settings.
 SECOND_STAGES: dict[str, tuple[str, dict[str, Any]]] = {
     "two-stage": ("drivelab", {"learning_rate": 1e-4, "target_kl": 0.02}),
     "two-stage-shaped": ("shaped", {"learning_rate": 1e-4, "target_kl": 0.02}),
+    "two-stage-annealed": ("shaped", {"learning_rate": 1e-4, "target_kl": 0.02}),
 }
+# Presets whose second stage decays its step size to 0 at the end of --minutes.
+DECAY_TO_BUDGET = frozenset({"two-stage-annealed"})
 VALIDATION_SEED = 1000  # validation drives sample with this seed; the final test uses 0
 
 
@@ -106,6 +115,11 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     if args.seeds < 1:
         ap.error("--seeds must be at least 1")
+    if args.preset in DECAY_TO_BUDGET and args.switch_by >= args.minutes:
+        ap.error(
+            f"--switch-by ({args.switch_by:g}) must be less than --minutes ({args.minutes:g}): "
+            "the second stage's step size decays to 0 at the end"
+        )
     command = shlex.join(["python", "-m", "workers.rl.bench", *(argv or sys.argv[1:])])
     seeds = [args.seed + k for k in range(args.seeds)]
     per_seed = []
@@ -186,6 +200,8 @@ def run_seed(args: argparse.Namespace, seed: int, out: Path, command: str) -> di
     switch = None
     if args.preset in SECOND_STAGES:
         reward_preset, changes = SECOND_STAGES[args.preset]
+        if args.preset in DECAY_TO_BUDGET:
+            changes = {**changes, "lr_decay_end_minutes": args.minutes}
         switch = StageSwitch(Stage(reward_preset, changes), by_minutes=args.switch_by)
 
     def evaluate_point(trainer: Any) -> dict[str, Any]:

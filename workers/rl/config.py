@@ -72,6 +72,10 @@ class TrainConfig:
     # PPO (CleanRL names)
     learning_rate: float = 3e-4  # Adam step size
     anneal_lr: bool = False  # decay the step size linearly to 0 over total_steps
+    # Time-based decay, for runs that a time budget ends: the full step size until the start,
+    # then linearly to 0 at the end (minutes of training, the run's clock); None: off
+    lr_decay_start_minutes: float | None = None  # None with an end: from 0 minutes
+    lr_decay_end_minutes: float | None = None  # minutes of training at which the step is 0
     gamma: float = 0.98  # discount factor
     gae_lambda: float = 0.95  # GAE λ
     update_epochs: int = 5  # passes over each batch
@@ -130,8 +134,25 @@ class TrainConfig:
             raise UserError("batch_size must be a multiple of minibatch_size")
         if self.total_steps <= 0:
             raise UserError("total_steps must be positive")
+        start, end = self.lr_decay_start_minutes, self.lr_decay_end_minutes
+        if start is not None and end is None:
+            raise UserError("lr_decay_start_minutes needs lr_decay_end_minutes (the step's 0)")
+        if end is not None and not 0.0 <= (start or 0.0) < end:
+            raise UserError(
+                f"lr_decay_end_minutes ({end:g}) must be after lr_decay_start_minutes "
+                f"({start or 0.0:g}), and the start 0 or more"
+            )
         if not 0.0 < self.rsi_speed_kmh[0] <= self.rsi_speed_kmh[1]:
             raise UserError("rsi_speed_kmh must be (low, high) with 0 < low <= high")
+
+    def lr_decay_factor(self, minutes: float) -> float:
+        """The step size's share after `minutes` of training under the time-based decay:
+        1 until lr_decay_start_minutes, then linearly to 0 at lr_decay_end_minutes."""
+        end = self.lr_decay_end_minutes
+        if end is None:
+            return 1.0
+        start = self.lr_decay_start_minutes or 0.0
+        return min(1.0, max(0.0, (end - minutes) / (end - start)))
 
     def to_dict(self) -> dict[str, Any]:
         d = asdict(self)

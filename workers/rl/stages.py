@@ -22,8 +22,8 @@ from workers.rl.ppo import PPOHyper
 
 # What a stage may change: the reward's weights and the update's step settings. Everything
 # that shapes the networks, the env or the batch stays fixed for the whole run.
-STAGE_FIELDS = ("learning_rate", "anneal_lr", "target_kl", "ent_coef", "clip_coef",
-                "update_epochs")  # fmt: skip
+STAGE_FIELDS = ("learning_rate", "anneal_lr", "lr_decay_end_minutes", "target_kl", "ent_coef",
+                "clip_coef", "update_epochs")  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -51,6 +51,15 @@ class Stage:
             cfg.reward.weights = preset_weights(self.reward_preset)
         for key, value in self.changes.items():
             setattr(cfg, key, value)
+        if "lr_decay_end_minutes" in self.changes and cfg.lr_decay_start_minutes is None:
+            # The decay runs from the switch: the stage's full step first, 0 at the end. A
+            # resumed run keeps its checkpoint's start.
+            cfg.lr_decay_start_minutes = round(float(trainer.elapsed_s) / 60.0, 4)
+            if not cfg.lr_decay_start_minutes < cfg.lr_decay_end_minutes:
+                raise UserError(
+                    f"the stage starts at {cfg.lr_decay_start_minutes:g} minutes, after its "
+                    f"step size should be 0 ({cfg.lr_decay_end_minutes:g} minutes)"
+                )
         trainer.hp = PPOHyper.from_config(cfg)
         trainer.stage += 1
 

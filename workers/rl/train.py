@@ -188,6 +188,10 @@ class Trainer:
         self.episodes = int(state["episodes"])
         self.elapsed_s = float(state["elapsed_s"])
         self.stage = int(state.get("stage", 0))
+        if self.config.lr_decay_start_minutes is None:
+            # When a stage's decay began is the run's history: a resumed stage re-applied at
+            # the start must not restart it
+            self.config.lr_decay_start_minutes = saved.lr_decay_start_minutes
         self.human_band = state.get("human_band") or self.human_band
         self.meta = {**state.get("meta", {}), **self.meta}
         self.obs = None  # the next run() resets all cars, as the original run did
@@ -234,6 +238,7 @@ class Trainer:
         lr = cfg.learning_rate
         if cfg.anneal_lr:
             lr = cfg.learning_rate * max(0.0, 1.0 - self.global_step / cfg.total_steps)
+        lr *= cfg.lr_decay_factor(self.elapsed_s / 60.0)
         for group in self.optimizer.param_groups:
             group["lr"] = lr
         if cfg.update_threads != cfg.torch_threads:
