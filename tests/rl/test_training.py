@@ -269,3 +269,19 @@ def test_short_training_improves_the_return(tmp_path: Path) -> None:
     rets = [r["charts/episodic_return"] for r in rows if r["charts/episodic_return"] is not None]
     first, last = np.mean(rets[:3]), np.mean(rets[-3:])
     assert last > first + 0.5 * abs(first), (first, last)
+
+
+def test_a_run_sets_the_simulators_kernel_threads(tmp_path: Path) -> None:
+    import numba as nb
+
+    from workers.errors import UserError
+    from workers.sim.observation import set_observation_threads
+
+    try:
+        set_observation_threads(nb.config.NUMBA_NUM_THREADS)
+        make_toy_trainer(small_config(total_steps=64), tmp_path).run()
+        assert nb.get_num_threads() == 1  # the default: beside other work, 1 is faster
+    finally:
+        set_observation_threads(nb.config.NUMBA_NUM_THREADS)
+    with pytest.raises(UserError, match="sim_threads must be 1 or more"):
+        small_config(sim_threads=0)

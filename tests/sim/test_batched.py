@@ -92,3 +92,29 @@ def test_batched_bad_input():
         BatchedDrivingEnv(2, autoreset_mode="sometimes")
     with pytest.raises(ValueError, match="off the road"):
         env.reset(options={"track_position_m": np.array([3.0, 9.0])})
+
+
+def test_the_kernels_threads_change_no_number():
+    """1 thread or all: the same states and infos, step for step (16 cars: the threaded
+    kernel)."""
+    import numba as nb
+
+    from workers.sim.observation import set_observation_threads
+
+    def drive(threads: int) -> list[np.ndarray]:
+        assert set_observation_threads(threads) == min(threads, nb.config.NUMBA_NUM_THREADS)
+        env = BatchedDrivingEnv(16, autoreset_mode="same_step", autoreset_options=OPTS)
+        obs, infos = env.reset(seed=3, options=OPTS)
+        seen = [obs]
+        for t in range(60):
+            obs, _, _, _, infos = env.step(noisy_actions(infos, t))
+            seen += [obs, infos["D"], infos["V"]]
+        return seen
+
+    try:
+        for a, b in zip(drive(1), drive(64), strict=True):
+            np.testing.assert_array_equal(a, b)
+    finally:
+        set_observation_threads(nb.config.NUMBA_NUM_THREADS)
+    with pytest.raises(ValueError, match="at least 1 thread"):
+        set_observation_threads(0)

@@ -12,6 +12,8 @@ from typing import Any
 
 BENCHMARKS: dict[str, str] = {
     "sim": "workers.sim.bench",  # simulator steps/s, single and batched
+    "pool": "workers.sim.bench_pool",  # pooled simulator steps/s against the pool's size
+    "threads": "workers.sim.bench_threads",  # ray kernel threads, idle and loaded
     "gp": "workers.gp.bench",  # GP fit time and accuracy against exact scikit-learn
     "rl": "workers.rl.bench",  # PPO-MDN from scratch: learning curve and evaluation
     "update": "workers.rl.bench_update",  # one PPO update, fp32 against bf16 autocast

@@ -45,6 +45,8 @@ class TrainConfig:
     num_envs: int = 16  # parallel cars in one BatchedDrivingEnv (the paper used one actor)
     torch_threads: int = 1  # torch threads while simulating (README: "Training threads")
     update_threads: int = 1  # torch threads in the PPO update, while the simulator idles
+    # Beside other work a second kernel thread waits for a busy core (README: "Speed").
+    sim_threads: int = 1  # threads of the simulator's ray kernel (numba)
     # environment
     track: str = "paper"  # the road (workers.sim.TRACKS)
     layout: str = "paper17"  # the obstacle layout (workers.sim.LAYOUTS)
@@ -73,9 +75,9 @@ class TrainConfig:
     learning_rate: float = 3e-4  # Adam step size
     anneal_lr: bool = False  # decay the step size linearly to 0 over total_steps
     # Time-based decay, for runs that a time budget ends: the full step size until the start,
-    # then linearly to 0 at the end (minutes of training, the run's clock); None: off
-    lr_decay_start_minutes: float | None = None  # None with an end: from 0 minutes
-    lr_decay_end_minutes: float | None = None  # minutes of training at which the step is 0
+    # then linearly to 0 at the end (minutes of training, the run's clock); None: off.
+    lr_decay_start_minutes: float | None = None  # full step size until then (None: 0 minutes)
+    lr_decay_end_minutes: float | None = None  # step size 0 from then on (None: no time decay)
     gamma: float = 0.98  # discount factor
     gae_lambda: float = 0.95  # GAE λ
     update_epochs: int = 5  # passes over each batch
@@ -134,6 +136,9 @@ class TrainConfig:
             raise UserError("batch_size must be a multiple of minibatch_size")
         if self.total_steps <= 0:
             raise UserError("total_steps must be positive")
+        for name in ("torch_threads", "update_threads", "sim_threads"):
+            if getattr(self, name) < 1:
+                raise UserError(f"{name} must be 1 or more")
         start, end = self.lr_decay_start_minutes, self.lr_decay_end_minutes
         if start is not None and end is None:
             raise UserError("lr_decay_start_minutes needs lr_decay_end_minutes (the step's 0)")

@@ -33,6 +33,7 @@ from workers.rl.ppo import PPOBatch, PPOHyper, ppo_update
 from workers.rl.rollout import EpisodeTracker, collect_rollout
 from workers.rl.rsi import ReferenceStateSampler
 from workers.sim.core import END_REASONS
+from workers.sim.observation import set_observation_threads
 
 LAST_CHECKPOINT = "checkpoints/last.pt"
 METRICS_FILE = "metrics.jsonl"
@@ -287,6 +288,7 @@ class Trainer:
             self.callbacks = CallbackList(callbacks)
         target = cfg.total_steps if until_step is None else min(until_step, cfg.total_steps)
         torch.set_num_threads(cfg.torch_threads)
+        set_observation_threads(cfg.sim_threads)
         self.callbacks.on_training_start(self)
         while self.global_step < target:
             if self.callbacks.should_stop(self):

@@ -175,3 +175,14 @@ def observe_parallel(
             segments, arcs, cos_off, sin_off, range_m, station, track_pos, rel_heading, obs,
             rays,
         )  # fmt: skip
+
+
+def set_observation_threads(n: int) -> int:
+    """Threads of `observe_parallel` from now on (numba's, for this thread), at most the
+    cores numba started with; returns the number set. One thread runs as fast as
+    `observe_serial`: the loaded-machine setting (README: "Speed")."""
+    if n < 1:
+        raise ValueError("the observation kernel needs at least 1 thread")
+    threads = min(int(n), nb.config.NUMBA_NUM_THREADS)
+    nb.set_num_threads(threads)
+    return threads
