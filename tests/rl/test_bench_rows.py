@@ -78,6 +78,21 @@ def test_rows_of_a_seeds_folder_in_seed_order(tmp_path: Path, capsys) -> None:
     assert lines[4].startswith("| x, seed 10 | stochastic | 28.0 | 0.72 M | — |")
 
 
+def test_the_mean_row_of_a_seeds_folder(tmp_path: Path, capsys) -> None:
+    _run(tmp_path / "b" / "seed-1", 1, None)
+    _run(tmp_path / "b" / "seed-2", 2, None)
+    card = json.loads((tmp_path / "b" / "seed-2" / "scorecard.json").read_text())
+    card[1].update(D_in_band_hetero=0.8, speed_bias_kmh=2.0, rank=3)  # the deterministic row
+    (tmp_path / "b" / "seed-2" / "scorecard.json").write_text(json.dumps(card))
+    assert bench_rows.main(["--mean", "x", str(tmp_path / "b")]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[0] == bench_rows.MEAN_HEADER and lines[1].count("---") == 9
+    assert lines[2] == (
+        "| x | 2 | 7 | 0 | 65.0 % (50.0-80.0) | 25.0 % | +0.4 (-1.3 to +2.0) | 100.0 % "
+        "| 5.0 (3.0-7.0) |"
+    )
+
+
 def test_bad_folders_are_one_line(tmp_path: Path, capsys) -> None:
     assert bench_rows.main(["x", str(tmp_path)]) == 2
     assert "no bench.json" in capsys.readouterr().err

@@ -6,8 +6,9 @@ wrote (bench.json and scorecard.json of each run):
 A folder is one run (bench.json in it) or a `--seeds N` run (seed-K/ folders). Each run
 gives two rows, its agent's stochastic and deterministic driving as its scorecard ranked
 them. `--validated`: the rows of each run's best validated policy instead
-(scorecard_validated.json; its minutes and env steps are those of the best point). Reads
-files only: no torch.
+(scorecard_validated.json; its minutes and env steps are those of the best point). `--mean`:
+one row per folder instead, the mean (range) over its runs of the deterministic driving.
+Reads files only: no torch.
 """
 
 from __future__ import annotations
@@ -24,6 +25,10 @@ HEADER = (
     "rank of 9 |"
 )
 MODES = ("stochastic", "deterministic")
+MEAN_HEADER = (
+    "| policy | seeds | rounds of 7 | collisions | D hetero band | V hetero band | V bias km/h | "
+    "judge | rank of 9 |"
+)
 
 
 def run_folders(folder: Path) -> list[Path]:
@@ -49,7 +54,8 @@ def agent_row(card: list[dict[str, Any]], mode: str) -> dict[str, Any]:
     raise ValueError(f"no agent ({mode}) row in the scorecard")
 
 
-def rows(label: str, folder: Path, validated: bool = False) -> list[str]:
+def _cards(folder: Path, validated: bool) -> list[tuple[Path, dict[str, Any], list[Any]]]:
+    """(run folder, bench.json, scorecard rows) of each run in the folder."""
     runs = run_folders(folder)
     if not runs:
         raise ValueError(f"{folder}: no bench.json in it or in its seed-K/ folders")
@@ -60,7 +66,32 @@ def rows(label: str, folder: Path, validated: bool = False) -> list[str]:
         if not card_file.is_file():
             why = "the best point was the end" if validated else "the run had --no-scorecard"
             raise ValueError(f"{card_file} is missing: {why}")
-        card = json.loads(card_file.read_text())
+        out.append((run, bench, json.loads(card_file.read_text())))
+    return out
+
+
+def mean_row(label: str, folder: Path, validated: bool = False) -> str:
+    """The mean (range) over the folder's runs of their deterministic agent rows."""
+    agents = [agent_row(card, "deterministic") for _, _, card in _cards(folder, validated)]
+
+    def cell(key: str, fmt: str, unit: str = "") -> str:
+        vals = [(100.0 if unit else 1.0) * float(a[key]) for a in agents]
+        mean, lo, hi = sum(vals) / len(vals), min(vals), max(vals)
+        if lo == hi:
+            return fmt.format(mean) + unit
+        sep = " to " if fmt.startswith("{:+") else "-"
+        return f"{fmt.format(mean)}{unit} ({fmt.format(lo)}{sep}{fmt.format(hi)})"
+
+    cells = [label, str(len(agents)), cell("rounds_completed", "{:g}"),
+             cell("collisions", "{:g}"), cell("D_in_band_hetero", "{:.1f}", " %"),
+             cell("V_in_band_hetero", "{:.1f}", " %"), cell("speed_bias_kmh", "{:+.1f}"),
+             cell("c2st_accuracy", "{:.1f}", " %"), cell("rank", "{:.1f}")]  # fmt: skip
+    return "| " + " | ".join(cells) + " |"
+
+
+def rows(label: str, folder: Path, validated: bool = False) -> list[str]:
+    out = []
+    for run, bench, card in _cards(folder, validated):
         seed = run_seed(run, bench)
         name = label if seed is None else f"{label}, seed {seed}"
         switch = (bench.get("stage_switch") or {}).get("minutes")
@@ -98,13 +129,18 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument(
         "--validated", action="store_true", help="the best validated policies' rows instead"
     )
+    p.add_argument("--mean", action="store_true", help="one row per folder: the seeds' mean")
     args = p.parse_args(argv)
     if len(args.pairs) % 2:
         p.error("give LABEL DIR pairs, e.g. 'single Gaussian' out/bench17gauss")
-    lines = [] if args.no_header else [HEADER, "|" + "---|" * HEADER.count(" | ") + "---|"]
+    header = MEAN_HEADER if args.mean else HEADER
+    lines = [] if args.no_header else [header, "|" + "---|" * header.count(" | ") + "---|"]
     for label, folder in zip(args.pairs[::2], args.pairs[1::2], strict=True):
         try:
-            lines += rows(label, Path(folder), args.validated)
+            if args.mean:
+                lines.append(mean_row(label, Path(folder), args.validated))
+            else:
+                lines += rows(label, Path(folder), args.validated)
         except KeyError as exc:
             where = "its bench.json or scorecard.json (written by python -m workers.rl.bench)"
             print(f"bench_rows: {folder}: no {exc} in {where}", file=sys.stderr)

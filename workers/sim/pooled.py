@@ -102,7 +102,7 @@ class PooledDrivingEnv(CarsVectorEnv):
                            self.sensor_range_m, self.lookahead_features,
                            self.curvature_preview)  # fmt: skip
             # A road's core steps only the few cars on that road: starting the threaded
-            # kernel costs more than it saves there (README "Training for generalization").
+            # kernel costs more than it saves there (README "Speed": the pooled env).
             core._observe = observe_serial
             self._cores[r] = core
         return core
