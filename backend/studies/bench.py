@@ -199,7 +199,7 @@ async def run_voters(base: str, voters: int, seconds: float, think_s: float) -> 
     _no_sniffio_search()
     import httpx
 
-    deadline = time.monotonic() + seconds
+    deadline = 0.0  # set once the collector is prepared (below), just before the voters start
     lat: dict[str, list[float]] = {"vote": [], "next": [], "clip": []}
     acks = 0
     repeats = 0
@@ -282,7 +282,10 @@ async def run_voters(base: str, voters: int, seconds: float, think_s: float) -> 
     gc.freeze()
     thresholds = gc.get_threshold()
     gc.set_threshold(thresholds[0], thresholds[1], NO_FULL_COLLECTION)
+    # The run's time starts now: a collection of a large heap (this process beside a test
+    # suite) took longer than a short run's whole time, and no voter ever started.
     started = time.monotonic()
+    deadline = started + seconds
     try:
         await asyncio.gather(*(one_voter() for _ in range(voters)))
     finally:

@@ -8,7 +8,9 @@ No wall-clock assertions: these check the structure whose absence made votes wai
 from __future__ import annotations
 
 import asyncio
+import gc
 import threading
+import time
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -110,12 +112,18 @@ def test_the_benchmark_plays_one_browser_per_voter(
             super().__init__(**kw)
 
     monkeypatch.setattr(httpx, "AsyncClient", Browser)
+    # The collection before the run takes longer than the whole run (a large heap beside a
+    # test suite did): the run's time starts after it, so the voters still vote.
+    collect = gc.collect
+    monkeypatch.setattr(gc, "collect", lambda *a: (time.sleep(3.5), collect(*a))[1])
     with ThreadedServer(app) as server:
         # A first voter outside the run: the server's first requests load what it serves.
         with httpx.Client(base_url=f"{server.url}/vote/{slug}", timeout=60) as first:
             assert first.post("/api/start", json={}).status_code == 200
             assert first.get("/api/next").status_code == 200
         run = asyncio.run(bench.run_voters(f"{server.url}/vote/{slug}", 4, 3.0, 0.0))
+    monkeypatch.setattr(gc, "collect", collect)
+    assert run["wall_s"] >= 3.0
     # Every voter session ran on a client of its own with a single connection; each one's
     # cookie made it a voter (a 403 would be counted in refused).
     assert run["acks"] > 0 and run["errors"] == 0 and run["refused"] == {}, str(run)
