@@ -62,6 +62,13 @@ def test_validated_rows_come_from_the_best_point(tmp_path: Path) -> None:
     (run / "scorecard_validated.json").write_text((run / "scorecard.json").read_text())
     row = bench_rows.rows("x", run, validated=True)[0]
     assert row.startswith("| x, seed 4 | stochastic | 24.1 | 2.41 M | 8.00 | 7 |"), row
+    # The best point was the end: the bench wrote no second scorecard, bench.json has it.
+    (run / "scorecard_validated.json").unlink()
+    bench["scorecard_validated"] = json.loads((run / "scorecard.json").read_text())
+    bench["best_point"] = {"minutes": 28.04, "env_steps": 720_000}
+    (run / "bench.json").write_text(json.dumps(bench))
+    row = bench_rows.rows("x", run, validated=True)[0]
+    assert row.startswith("| x, seed 4 | stochastic | 28.0 | 0.72 M | 8.00 | 7 |"), row
 
 
 def test_rows_of_a_seeds_folder_in_seed_order(tmp_path: Path, capsys) -> None:

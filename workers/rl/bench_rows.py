@@ -6,7 +6,8 @@ wrote (bench.json and scorecard.json of each run):
 A folder is one run (bench.json in it) or a `--seeds N` run (seed-K/ folders). Each run
 gives two rows, its agent's stochastic and deterministic driving as its scorecard ranked
 them. `--validated`: the rows of each run's best validated policy instead
-(scorecard_validated.json; its minutes and env steps are those of the best point). `--mean`:
+(scorecard_validated.json, or bench.json's copy where the best point was the end; its
+minutes and env steps are those of the best point). `--mean`:
 one row per folder instead, the mean (range) over its runs of the deterministic driving.
 Reads files only: no torch.
 """
@@ -63,10 +64,14 @@ def _cards(folder: Path, validated: bool) -> list[tuple[Path, dict[str, Any], li
     for run in runs:
         bench = json.loads((run / "bench.json").read_text())
         card_file = run / ("scorecard_validated.json" if validated else "scorecard.json")
-        if not card_file.is_file():
+        if card_file.is_file():
+            card = json.loads(card_file.read_text())
+        elif validated and bench.get("scorecard_validated"):
+            card = bench["scorecard_validated"]  # the best point was the end: the same test
+        else:
             why = "the best point was the end" if validated else "the run had --no-scorecard"
             raise ValueError(f"{card_file} is missing: {why}")
-        out.append((run, bench, json.loads(card_file.read_text())))
+        out.append((run, bench, card))
     return out
 
 
@@ -82,8 +87,8 @@ def mean_row(label: str, folder: Path, validated: bool = False) -> str:
         sep = " to " if fmt.startswith("{:+") else "-"
         return f"{fmt.format(mean)}{unit} ({fmt.format(lo)}{sep}{fmt.format(hi)})"
 
-    cells = [label, str(len(agents)), cell("rounds_completed", "{:g}"),
-             cell("collisions", "{:g}"), cell("D_in_band_hetero", "{:.1f}", " %"),
+    cells = [label, str(len(agents)), cell("rounds_completed", "{:.3g}"),
+             cell("collisions", "{:.3g}"), cell("D_in_band_hetero", "{:.1f}", " %"),
              cell("V_in_band_hetero", "{:.1f}", " %"), cell("speed_bias_kmh", "{:+.1f}"),
              cell("c2st_accuracy", "{:.1f}", " %"), cell("rank", "{:.1f}")]  # fmt: skip
     return "| " + " | ".join(cells) + " |"
