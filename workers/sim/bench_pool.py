@@ -1,6 +1,7 @@
 """Pooled simulator speed against the size of the road pool: env steps per second of
 `PooledDrivingEnv` with 16 cars whose roads are drawn from 1, 4, 16, 38 and 190 roads, and
-of `BatchedDrivingEnv` (all 16 cars on one road) as the baseline, measured in one run.
+of `BatchedDrivingEnv` (all 16 cars on one road, its ray kernel on one thread as in a
+training) as the baseline, measured in one run, on one core.
 
     python -m workers.sim.bench_pool [--seconds 3] [--sizes 1,4,16,38,190]
 
@@ -21,6 +22,7 @@ import numpy as np
 
 from workers.sim import BatchedDrivingEnv
 from workers.sim.bench import lane_keeping
+from workers.sim.observation import set_observation_threads
 from workers.sim.pooled import PooledDrivingEnv, Road
 from workers.sim.procedural import TRAIN_TRACKS
 
@@ -78,6 +80,7 @@ def main(argv: list[str] | None = None) -> dict[str, object]:
         parser.error(f"--sizes must be whole numbers separated by commas, not {args.sizes!r}")
     if any(n < 1 for n in sizes):
         parser.error("--sizes must be 1 or more each")
+    set_observation_threads(1)  # the pooled cores' kernel is serial: the same work per car
     batched = bench_batched(args.seconds)
     print(f"batched, {CARS} cars on one road      {batched:8.0f} steps/s  1.00")
     rows = []
