@@ -14,6 +14,8 @@ import argparse
 import json
 import os
 import time
+from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 
@@ -40,15 +42,24 @@ def bench_single(seconds: float, sensor: str) -> float:
     return steps / (time.perf_counter() - t0)
 
 
-def bench_batched(n: int, seconds: float) -> float:
-    env = BatchedDrivingEnv(n, autoreset_mode="same_step", autoreset_options={"random_start": True})
+def timed_rate(
+    env: Any, n: int, seconds: float, per_step: Callable[[dict], float] | None = None
+) -> tuple[float, float]:
+    """Env steps per second of a vector env of `n` cars following the lane-keeping rule for
+    `seconds` (its first step untimed), and the mean of `per_step(infos)` over the steps."""
     _, info = env.reset(seed=0, options={"random_start": True})
     env.step(np.zeros((n, 2)))
-    steps, t0 = 0, time.perf_counter()
+    steps, total, t0 = 0, 0.0, time.perf_counter()
     while time.perf_counter() - t0 < seconds:
         _, _, _, _, info = env.step(lane_keeping(info["D"], info["rel_heading"]))
-        steps += n
-    return steps / (time.perf_counter() - t0)
+        total += per_step(info) if per_step is not None else 0.0
+        steps += 1
+    return steps * n / (time.perf_counter() - t0), total / max(steps, 1)
+
+
+def bench_batched(n: int, seconds: float) -> float:
+    env = BatchedDrivingEnv(n, autoreset_mode="same_step", autoreset_options={"random_start": True})
+    return timed_rate(env, n, seconds)[0]
 
 
 def main(argv: list[str] | None = None) -> dict[str, float]:

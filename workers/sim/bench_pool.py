@@ -16,12 +16,10 @@ from __future__ import annotations
 
 import argparse
 import json
-import time
 
 import numpy as np
 
-from workers.sim import BatchedDrivingEnv
-from workers.sim.bench import lane_keeping
+from workers.sim.bench import bench_batched, timed_rate
 from workers.sim.observation import set_observation_threads
 from workers.sim.pooled import PooledDrivingEnv, Road
 from workers.sim.procedural import TRAIN_TRACKS
@@ -43,30 +41,13 @@ def pool(size: int) -> list[Road]:
     return roads
 
 
-def _timed(env: object, seconds: float, roads_held: object) -> tuple[float, float]:
-    _, info = env.reset(seed=0, options={"random_start": True})  # type: ignore[attr-defined]
-    env.step(np.zeros((CARS, 2)))  # type: ignore[attr-defined]
-    steps, held, t0 = 0, 0.0, time.perf_counter()
-    while time.perf_counter() - t0 < seconds:
-        _, _, _, _, info = env.step(lane_keeping(info["D"], info["rel_heading"]))  # type: ignore[attr-defined]
-        held += roads_held(info)  # type: ignore[operator]
-        steps += 1
-    return steps * CARS / (time.perf_counter() - t0), held / max(steps, 1)
-
-
 def bench_pooled(size: int, seconds: float) -> tuple[float, float]:
     roads = pool(size)
     env = PooledDrivingEnv(CARS, roads, autoreset_mode="same_step",
                            autoreset_options={"random_start": True})  # fmt: skip
     for r in range(len(roads)):
         env.core_of(r)
-    return _timed(env, seconds, lambda info: len(np.unique(info["road"])))
-
-
-def bench_batched(seconds: float) -> float:
-    env = BatchedDrivingEnv(CARS, autoreset_mode="same_step",
-                            autoreset_options={"random_start": True})  # fmt: skip
-    return _timed(env, seconds, lambda info: 1.0)[0]
+    return timed_rate(env, CARS, seconds, lambda info: len(np.unique(info["road"])))
 
 
 def main(argv: list[str] | None = None) -> dict[str, object]:
@@ -81,7 +62,7 @@ def main(argv: list[str] | None = None) -> dict[str, object]:
     if any(n < 1 for n in sizes):
         parser.error("--sizes must be 1 or more each")
     set_observation_threads(1)  # the pooled cores' kernel is serial: the same work per car
-    batched = bench_batched(args.seconds)
+    batched = bench_batched(CARS, args.seconds)
     print(f"batched, {CARS} cars on one road      {batched:8.0f} steps/s  1.00")
     rows = []
     for n in sizes:

@@ -19,10 +19,8 @@ import os
 import time
 
 import numba as nb
-import numpy as np
 
-from workers.sim import BatchedDrivingEnv
-from workers.sim.bench import lane_keeping
+from workers.sim.bench import bench_batched
 from workers.sim.observation import set_observation_threads
 
 CARS = 16
@@ -38,15 +36,7 @@ def _burn(stop: mp.synchronize.Event) -> None:  # type: ignore[name-defined]
 def rate(threads: int, seconds: float) -> float:
     """Env steps per second of the batched env with `threads` kernel threads."""
     set_observation_threads(threads)
-    env = BatchedDrivingEnv(CARS, autoreset_mode="same_step",
-                            autoreset_options={"random_start": True})  # fmt: skip
-    _, info = env.reset(seed=0, options={"random_start": True})
-    env.step(np.zeros((CARS, 2)))
-    steps, t0 = 0, time.perf_counter()
-    while time.perf_counter() - t0 < seconds:
-        _, _, _, _, info = env.step(lane_keeping(info["D"], info["rel_heading"]))
-        steps += CARS
-    return steps / (time.perf_counter() - t0)
+    return bench_batched(CARS, seconds)
 
 
 def measure(seconds: float) -> dict[str, float]:
