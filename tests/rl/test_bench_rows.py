@@ -22,6 +22,7 @@ COMMITTED = (
     ("no RSI", "bench_ablations_2026-12-17/no_rsi", False),
     ("end of the run", FASTER, False),
     ("best validated", FASTER, True),
+    ("end of the run", "bench_annealed_3seeds_2026-12-22", False),
 )
 
 
