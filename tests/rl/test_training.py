@@ -285,3 +285,22 @@ def test_a_run_sets_the_simulators_kernel_threads(tmp_path: Path) -> None:
         set_observation_threads(nb.config.NUMBA_NUM_THREADS)
     with pytest.raises(UserError, match="sim_threads must be 1 or more"):
         small_config(sim_threads=0)
+
+
+def test_a_policy_starts_the_same_whatever_thread_count_ran_before(tmp_path: Path) -> None:
+    """The orthogonal init's QR differs in its last bits between 1 and 2 torch threads; a
+    trainer sets its own count first, so the first training in a process starts as a later
+    one (a stopped study's resumed trainings are compared with uninterrupted ones)."""
+    threads = torch.get_num_threads()
+    weights = []
+    try:
+        for before in (2, 1):
+            torch.set_num_threads(before)
+            trainer = make_toy_trainer(
+                small_config(hidden_sizes=(600, 600)), tmp_path / f"t{before}"
+            )
+            weights.append({k: v.clone() for k, v in trainer.policy.state_dict().items()})
+    finally:
+        torch.set_num_threads(threads)
+    for k in weights[0]:
+        torch.testing.assert_close(weights[0][k], weights[1][k], rtol=0, atol=0)

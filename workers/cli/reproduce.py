@@ -11,7 +11,9 @@ from __future__ import annotations
 import argparse
 import json
 import shlex
+import shutil
 import sys
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -77,6 +79,12 @@ def register(subparsers: Any) -> None:
         "write the report (after its measures changed; the checkpoints must still exist)",
     )
     p.add_argument(
+        "--fresh",
+        action="store_true",
+        help="start over even if DIR holds a stopped study (by default the same command "
+        "goes on with it: finished trainings and drives are kept)",
+    )
+    p.add_argument(
         "--no-publish",
         action="store_true",
         help="do not copy the report to $DRIVELAB_HOME/reports/ (the dashboard's list)",
@@ -102,7 +110,7 @@ def register(subparsers: Any) -> None:
 
 
 def handle(args: argparse.Namespace) -> int:
-    from workers.reproduce import progress, publish, service
+    from workers.reproduce import progress, publish, resume, service
     from workers.reproduce.estimate import estimate
     from workers.reproduce.plan import build_plan
     from workers.reproduce.profiles import PAPER, get_profile
@@ -139,13 +147,28 @@ def handle(args: argparse.Namespace) -> int:
 
         bars = progress.silent if args.no_progress else progress.tqdm_bars
         given = given_trainings(plan, parse_trained(args.trained))
-        # A given checkpoint is a file here, which the service's workers cannot read.
-        local = args.local or bool(given)
+        previous = None if args.fresh else resume.load_progress(out / "work")
+        if previous is not None:
+            resume.check_resumable(previous, plan, given, out)
+            print(f"drivelab reproduce: {resume.describe(previous, plan)}", file=sys.stderr)
+        # A given checkpoint is a file here, which the service's workers cannot read; a
+        # stopped study goes on where its work files are.
+        local = args.local or bool(given) or previous is not None
         target = None if local else service.discover(args.api, args.token)
+        progress_dir = resume.progress_dir(out / "work")
+
+        def save_progress(r: StudyResults) -> None:
+            r.command = command
+            r.save(progress_dir)
+
+        persist: Callable[[StudyResults], None] | None = None
         if target is None:
             from workers.reproduce.local import LocalExecutor
 
-            executor: Any = LocalExecutor(plan, out / "work", bars, given, args.jobs)
+            executor: Any = LocalExecutor(
+                plan, out / "work", bars, given, args.jobs, resuming=previous is not None
+            )
+            persist = save_progress
         else:
             if args.jobs != 1:
                 raise UserError("--jobs is for the local run; the service's workers share "
@@ -157,9 +180,11 @@ def handle(args: argparse.Namespace) -> int:
             f"{len(plan.runnable_evaluations())} evaluations",
             file=sys.stderr,
         )
-        results = run_study(plan, executor)
+        results = run_study(plan, executor, previous, persist)
         results.command = command
         results.save(out)
+        # The study is whole: the same command runs it anew from now on.
+        shutil.rmtree(progress_dir, ignore_errors=True)
     est = estimate(results, build_plan(PAPER)) if profile.name != PAPER.name else None
     doc = write_report(results, out, command, est)
     published = None if args.no_publish else publish.publish(out)

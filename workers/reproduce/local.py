@@ -10,6 +10,7 @@ from __future__ import annotations
 import inspect
 import time
 import traceback
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -27,9 +28,11 @@ from workers.reproduce.results import (
     gp_band,
     thin_trace,
 )
+from workers.reproduce.resume import finished_drives, finished_training
 
 TRAINING_TRACK = "paper"  # the paper's 4.7 km road with its 17 barricades
 TRAINING_LAYOUT = "paper17"
+DEMOS_FILE = "demos.csv"  # the expert's recorded rounds (a resumed study reads them back)
 
 
 def _error(exc: BaseException) -> str:
@@ -57,22 +60,32 @@ class LocalExecutor:
         bars: StageBars,
         given: dict[str, TrainingOutcome] | None = None,
         jobs: int = 1,
+        resuming: bool = False,
     ) -> None:
         if jobs < 1:
             raise UserError(f"--jobs {jobs}: give 1 or more worker processes")
         self.plan, self.work, self.bars = plan, Path(work_dir), bars
         self.given = dict(given or {})
         self.jobs = jobs
+        # Going on with a stopped study (workers/reproduce/resume.py): its finished units
+        # are in the results that run_study is given, an unfinished training in its folder.
+        self.resuming = resuming
+        self.checkpoint: Callable[[], None] = lambda: None  # run_study sets it
         self.drives: list[Any] = []
         self.expert: Any = None
 
     # -- demos and the expert's GP ---------------------------------------------------
     def demos(self, results: StudyResults) -> None:
+        from workers.human.csvio import read_drives, write_drives
         from workers.human.expert import select_expert
         from workers.human.profiles import DEFAULT_PROFILES
         from workers.human.synth import synthesize
 
         p = self.plan.profile
+        demos_file = self.work / DEMOS_FILE
+        if self.resuming and results.expert_rounds and demos_file.is_file():
+            self.drives = read_drives(demos_file)  # the expert's recorded rounds, as driven
+            return
         bar = self.bars("demos", 100, "%")
 
         def progress(frac: float, msg: str = "") -> None:
@@ -94,6 +107,7 @@ class LocalExecutor:
             bar.close()
         choice = select_expert(drives)
         self.drives = [d for d in drives if d.driver == choice.driver and not d.practice]
+        write_drives(self.drives, demos_file)
         results.expert_rounds = len(self.drives)
         results.notes.append(
             f"expert: {choice.driver} of {p.demo_participants} synthetic participants, "
@@ -101,8 +115,18 @@ class LocalExecutor:
         )
 
     def fit(self, results: StudyResults) -> None:
-        from workers.pipeline.expert import build_expert, human_band, save_expert
+        from workers.pipeline.expert import (
+            build_expert,
+            human_band,
+            is_cached,
+            load_expert,
+            save_expert,
+        )
+        from workers.rl.rsi import DEFAULT_SPEED_RANGE_KMH
 
+        if self.resuming and results.human_band is not None and is_cached(self.work):
+            self.expert = load_expert(self.work / "expert", DEFAULT_SPEED_RANGE_KMH)
+            return
         bar = self.bars("gp-fit", 1, "fit")
         try:
             self.expert = build_expert(
@@ -128,17 +152,32 @@ class LocalExecutor:
         bar = self.bars("train", len(specs) * self.plan.profile.total_steps, "step")
         try:
             for spec in specs:
+                if self.resuming and finished_training(results, spec.id) is not None:
+                    bar.update(self.plan.profile.total_steps)
+                    continue
                 results.trainings[spec.id] = self.train_one(spec, bar)
+                self.checkpoint()
         finally:
             bar.close()
 
     def train_one(self, spec: TrainingSpec, bar: Any) -> TrainingOutcome:
         from workers.pipeline.training import train
         from workers.rl.callbacks import FunctionCallback
+        from workers.rl.checkpoint import load_checkpoint
         from workers.rl.config import TrainConfig
+        from workers.rl.train import LAST_CHECKPOINT
 
         t0 = time.perf_counter()
-        done = [0]
+        run_dir = self.work / "runs" / spec.id
+        # A stopped study's unfinished training goes on from its last checkpoint, exactly.
+        resume = run_dir / LAST_CHECKPOINT if self.resuming else None
+        trained_before_s, done = 0.0, [0]
+        if resume is not None and resume.is_file():
+            state = load_checkpoint(resume)
+            trained_before_s, done[0] = float(state["elapsed_s"]), int(state["global_step"])
+            bar.update(done[0])
+        else:
+            resume = None
 
         def on_update(trainer: Any, row: dict[str, Any]) -> None:
             bar.update(trainer.global_step - done[0])
@@ -149,11 +188,14 @@ class LocalExecutor:
             config = TrainConfig.from_dict(train_config_dict(self.plan, spec))
             summary = train(
                 config,
-                self.work / "runs" / spec.id,
+                run_dir,
                 expert=self.expert,
-                callbacks=[FunctionCallback(on_update=on_update)],
+                # the stage's time so far is stored with each of the trainer's checkpoints
+                callbacks=[FunctionCallback(on_update=on_update,
+                                            on_checkpoint=lambda *_: self.checkpoint())],
+                resume=resume,
                 meta={"command": "drivelab reproduce", "study_training": spec.id},
-            )
+            )  # fmt: skip
         except Exception as exc:
             bar.update(self.plan.profile.total_steps - done[0])
             return TrainingOutcome(
@@ -164,28 +206,44 @@ class LocalExecutor:
             spec.id,
             str(summary["checkpoint"]),
             int(summary["global_step"]),
-            time.perf_counter() - t0,
+            trained_before_s + time.perf_counter() - t0,
         )
 
     # -- evaluations -------------------------------------------------------------------
     def evaluate_stage(self, results: StudyResults, stage: str) -> None:
         specs = self.plan.runnable_evaluations(stage)
+        done = finished_drives(results, {s.id for s in specs}) if self.resuming else set()
+        todo = [s for s in specs if s.id not in done]
+        again = {s.id for s in todo}  # a stopped study's failed drives are driven again
+        results.evaluations = [e for e in results.evaluations if e.id not in again]
         bar = self.bars(stage, len(specs), "drive")
+        bar.update(len(done))
+
+        def finished(outcome: EvalOutcome) -> None:
+            results.evaluations.append(outcome)
+            bar.set_postfix_str(outcome.id, refresh=False)
+            bar.update(1)
+            self.checkpoint()
+
         try:
-            if self.jobs > 1 and len(specs) > 1:
-                results.evaluations.extend(self._evaluate_side_by_side(specs, results, bar))
-                return
-            for spec in specs:
-                bar.set_postfix_str(spec.id, refresh=False)
-                results.evaluations.append(self.evaluate_one(spec, results))
-                bar.update(1)
+            if self.jobs > 1 and len(todo) > 1:
+                self._evaluate_side_by_side(todo, results, finished)
+            else:
+                for spec in todo:
+                    finished(self.evaluate_one(spec, results))
         finally:
             bar.close()
+            order = {e.id: k for k, e in enumerate(self.plan.evaluations)}
+            results.evaluations.sort(key=lambda e: order.get(e.id, len(order)))
 
     def _evaluate_side_by_side(
-        self, specs: list[EvalSpec], results: StudyResults, bar: Any
-    ) -> list[EvalOutcome]:
-        """`evaluate_one` in `jobs` spawned processes; outcomes in the plan's order.
+        self,
+        specs: list[EvalSpec],
+        results: StudyResults,
+        finished: Callable[[EvalOutcome], None],
+    ) -> None:
+        """`evaluate_one` in `jobs` spawned processes; `finished` gets each outcome as it
+        comes (evaluate_stage puts them in the plan's order).
 
         Spawned, not forked: the parent has run BLAS (the GP fit) and may run torch, and
         neither promises to survive a fork. Each worker gets the executor's state once."""
@@ -193,21 +251,17 @@ class LocalExecutor:
         from concurrent.futures import ProcessPoolExecutor, as_completed
 
         state = (self.plan, self.work, self.drives, self.expert)
-        out: dict[str, EvalOutcome] = {}
         ctx = multiprocessing.get_context("spawn")
         with ProcessPoolExecutor(
             min(self.jobs, len(specs)), mp_context=ctx, initializer=_init_worker, initargs=state
         ) as pool:
             futures = {pool.submit(_evaluate_in_worker, s, results.trainings): s for s in specs}
             for fut in as_completed(futures):
-                spec = futures[fut]
                 try:
-                    out[spec.id] = fut.result()
+                    outcome = fut.result()
                 except Exception as exc:  # a worker died: recorded, the study goes on
-                    out[spec.id] = EvalOutcome.failed(spec, _error(exc))
-                bar.set_postfix_str(spec.id, refresh=False)
-                bar.update(1)
-        return [out[s.id] for s in specs]
+                    outcome = EvalOutcome.failed(futures[fut], _error(exc))
+                finished(outcome)
 
     def evaluate_one(self, spec: EvalSpec, results: StudyResults) -> EvalOutcome:
         from workers.pipeline.evaluation import evaluate_checkpoint

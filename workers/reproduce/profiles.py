@@ -114,6 +114,9 @@ PAPER = Profile(
     scorecard=True,
     gen_rounds=1,
     gen_random_starts=False,
+    # Its trainings run one at a time on a machine of their own: the update may use both
+    # cores while the simulator idles (README, "Reproducing the paper": the estimate).
+    extra={"update_threads": 2},
 )
 
 # The paper's main comparison at the size of a 2-core machine. Its trainings are meant to be

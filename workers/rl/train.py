@@ -70,6 +70,9 @@ class Trainer:
         if self.num_envs != config.num_envs:
             raise ValueError(f"env has {self.num_envs} cars but config.num_envs={config.num_envs}")
         torch.manual_seed(config.seed)
+        # The orthogonal init's QR depends on the thread count in its last bits: set it, so
+        # that a policy starts the same whatever ran before it in this process.
+        torch.set_num_threads(config.torch_threads)
         self.policy = policy_from_config(config)
         space = getattr(env, "single_observation_space", None)
         if space is not None and space.shape != (self.policy.obs_dim,):
