@@ -32,8 +32,9 @@ def register(subparsers: Any) -> None:
         description=(
             "Run the study of a profile and write DIR/report.html, DIR/report.json and the "
             "figures. `quick` is a small version end to end (minutes); `paper` is the full "
-            "study (days on 2 cores: see the estimate in a quick report). Through the "
-            "service when one is running (jobs on the dashboard), in-process otherwise."
+            "study (about 10 hours alone on 2 cores, README; run again, it goes on where it "
+            "stopped). Through the service when one is running (jobs on the dashboard), "
+            "in-process otherwise."
         ),
     )
     p.add_argument(

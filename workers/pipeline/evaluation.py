@@ -103,21 +103,75 @@ class EvalResult:
 def evaluation_env(
     track: str, layout: str, layout_seed: int | None, rounds: int,
     sensor_range_m: float | None = None, lookahead_features: bool = False,
-    curvature_preview: bool = False,
+    curvature_preview: bool = False, intent: Any | None = None,
 ) -> Any:  # fmt: skip
     """The one-car env an evaluation drives: no reward, room for `rounds` rounds, and no
     autoreset (a crash ends an attempt; `workers.rl.evaluate.drive` starts the next).
     `sensor_range_m`: the field of view the policy learned with (default: the sim's);
     `lookahead_features`: whether its state had the road data past the sensor (7 values),
-    `curvature_preview`: whether it had the curvature just ahead (6 values)."""
+    `curvature_preview`: whether it had the curvature just ahead (6 values); `intent`: the
+    `DrivingReward` whose paths an intent policy is told (`intent_reward`; 10 values)."""
     import workers.sim as sim
 
     extra = {} if sensor_range_m is None else {"sensor_range_m": float(sensor_range_m)}
-    return sim.BatchedDrivingEnv(
+    env = sim.BatchedDrivingEnv(
         1, track=track, layout=layout, layout_seed=layout_seed, max_rounds=rounds,
         autoreset_mode="disabled", lookahead_features=bool(lookahead_features),
-        curvature_preview=bool(curvature_preview), **extra,
+        curvature_preview=bool(curvature_preview), reward_fn=intent, **extra,
     )  # fmt: skip
+    if intent is None:
+        return env
+    from workers.rl.intent_env import IntentObservation
+
+    return IntentObservation(env, intent)
+
+
+# An intent policy is evaluated on paths it never trained on: drawn with another seed than
+# the training's (expert_seed), a new one at every lap, as the expert's rounds differ.
+EVAL_INTENT_SEED_OFFSET = 7919
+EVAL_INTENT_PATHS = 20
+
+
+def intent_reward(config: Any, band: dict[str, Any]) -> Any | None:
+    """The stochastic `DrivingReward` (a new path each lap) whose paths an evaluation tells
+    a policy trained with `intent_features`; None for any other policy. The paths are drawn
+    from the expert's GP in `band` (the checkpoint's, or the road's expert); a training on a
+    reference file without a GP (`reference_path`, e.g. tests) is told that file's paths."""
+    if not getattr(config, "intent_features", False):
+        return None
+    from workers.rewards import DrivingReward, HumanReference, RewardConfig
+
+    blob = band.get("human_gp")
+    file = Path(str(getattr(config, "reference_path", None) or ""))
+    if blob is not None:
+        from workers.gp.driver import DriverGP
+
+        gp = DriverGP.from_bytes(blob)
+        seed = int(getattr(config, "expert_seed", 0)) + EVAL_INTENT_SEED_OFFSET
+        reference = HumanReference.from_driver_gp(gp, float(gp.track_length_m),
+                                                  EVAL_INTENT_PATHS, seed)  # fmt: skip
+    elif file.is_file():
+        reference = HumanReference.load(file)
+    else:
+        raise UserError(
+            "a policy with intent_features is told a path of the expert's GP, and there is "
+            "none here: evaluate it on its own road, with the human band on"
+        )
+    return DrivingReward(reference.paths("stochastic"),
+                         RewardConfig(mode="stochastic", path_per_lap=True))  # fmt: skip
+
+
+def policy_env(
+    config: Any, band: dict[str, Any], track: str, layout: str, layout_seed: int | None,
+    rounds: int,
+) -> Any:  # fmt: skip
+    """`evaluation_env` for a policy trained with `config`: the sensor, road features and
+    intent features it learned with."""
+    return evaluation_env(track, layout, layout_seed, rounds,
+                          getattr(config, "sensor_range_m", None),
+                          getattr(config, "lookahead_features", False),
+                          getattr(config, "curvature_preview", False),
+                          intent_reward(config, band))  # fmt: skip
 
 
 def band_measures(
@@ -397,10 +451,7 @@ def evaluate_checkpoint(
         band = road_band(*place, expert_seed=int(getattr(config, "expert_seed", 0)),
                          chosen_on=own, cache_dir=experts, progress=progress)  # fmt: skip
     # The policy sees the world through the sensor (and the road features) it learned with.
-    env = evaluation_env(track, layout, layout_seed, rounds,
-                         getattr(config, "sensor_range_m", None),
-                         getattr(config, "lookahead_features", False),
-                         getattr(config, "curvature_preview", False))  # fmt: skip
+    env = policy_env(config, band, track, layout, layout_seed, rounds)
     result = evaluate_policy(policy, env, band, rounds, mode, seed=seed, fit_gp=fit_gp,
                              random_starts=random_starts, std_scale=std_scale)  # fmt: skip
     if scorecard:

@@ -237,6 +237,10 @@ def setup_training(
     if pool_roads(config) is None:
         reward_fn = DrivingReward(expert.reference.paths(config.reward.mode), config.reward)
         env = training_env(config, reward_fn)
+        if config.intent_features:
+            from workers.rl.intent_env import IntentObservation
+
+            env = IntentObservation(env, reward_fn)
         rsi = rsi_sampler(expert, config) if config.rsi else None
         return Trainer(config, out_dir, env, rsi, human_band(expert), meta)
     out = Path(out_dir)
@@ -282,7 +286,7 @@ def load_policy_weights(
     Returns the names of those new inputs."""
     from workers.rl.checkpoint import load_checkpoint
     from workers.rl.config import TrainConfig
-    from workers.sim.observation import state_names
+    from workers.rl.inputs import input_names
 
     path = Path(checkpoint)
     if not path.is_file():
@@ -293,14 +297,14 @@ def load_policy_weights(
     added: list[str] = []
     if config is not None:
         theirs = TrainConfig.from_dict(state["config"])
-        old = state_names(theirs.lookahead_features, theirs.curvature_preview)
-        new = state_names(config.lookahead_features, config.curvature_preview)
+        old = input_names(theirs)
+        new = input_names(config)
         dropped = [n for n in old if n not in new]
         if dropped:
             raise UserError(
                 f"{path.name}'s policy reads inputs this run's state lacks "
                 f"({', '.join(dropped[:3])}...): turn on the same lookahead_features / "
-                "curvature_preview as the checkpoint"
+                "curvature_preview / intent_features as the checkpoint"
             )
         added = [n for n in new if n not in old]
         if added:

@@ -77,12 +77,17 @@ class RewardConfig:
     wrong way). The paper's equation is a case split: that step gets -100 *instead of* the
     sum of terms (`termination_replaces=True`); set it to False to add the penalty instead.
     Reaching the round limit is a truncation, not a termination, and is never penalised.
+
+    `path_per_lap` (stochastic mode): draw a new sample path at every lap, not once per
+    episode (the paper's eq. 2), so that a policy told its path (`intent_features`) drives
+    a different line each round, as the expert does.
     """
 
     mode: RewardMode = "deterministic"
     weights: dict[str, float] = field(default_factory=_drivelab_weights)
     termination_reward: float = PAPER_TERMINATION_REWARD
     termination_replaces: bool = True
+    path_per_lap: bool = False
 
     def __post_init__(self) -> None:
         if self.mode not in ("deterministic", "stochastic"):

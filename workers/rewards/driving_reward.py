@@ -8,6 +8,7 @@ import numpy as np
 
 from workers.errors import UserError
 from workers.rewards.config import RewardConfig
+from workers.rewards.intent import intent_features, mean_path
 from workers.rewards.reference import ReferencePaths
 from workers.rewards.terms import TERMS, TermInputs
 
@@ -19,7 +20,12 @@ class DrivingReward:
 
     Deterministic mode uses path 0 of `reference` (the GP means) for every car. Stochastic
     mode draws one of the K sample paths per car at each `reset` (a new episode), as the
-    paper's eq. 2: the path stays fixed for the whole episode.
+    paper's eq. 2: the path stays fixed for the whole episode; with
+    `config.path_per_lap` a new one is drawn each time a car starts a new lap (from the
+    generator its reset was given).
+
+    `intent(station_in_lap_m)` gives each car's path against the mean just ahead
+    (`workers.rewards.intent`): what a policy with intent features is told.
 
     The returned named terms are already weighted and sum exactly to the total, so logging
     them shows where the reward comes from; "termination" is one of them.
@@ -35,6 +41,9 @@ class DrivingReward:
             )
         self._path_ids = np.zeros(0, dtype=np.int64)
         self._prev_error = np.zeros(0)  # |V_h - V_a| of each car's previous step, NaN: none
+        self._lap = np.zeros(0, dtype=np.int64)  # each car's lap at its last step
+        self._rngs: dict[int, np.random.Generator] = {}  # each car's, from its last reset
+        self._mean = mean_path(reference)
 
     @property
     def path_ids(self) -> np.ndarray:
@@ -49,6 +58,9 @@ class DrivingReward:
             prev = np.full(n, np.nan)
             prev[: self._prev_error.size] = self._prev_error
             self._prev_error = prev
+            lap = np.zeros(n, dtype=np.int64)
+            lap[: self._lap.size] = self._lap
+            self._lap = lap
 
     def reset(self, env_ids: np.ndarray, rng: np.random.Generator) -> None:
         ids = np.atleast_1d(np.asarray(env_ids, dtype=np.int64))
@@ -56,6 +68,9 @@ class DrivingReward:
             return
         self._ensure_size(int(ids.max()) + 1)
         self._prev_error[ids] = np.nan  # a new episode has no previous step
+        self._lap[ids] = 0  # a car starts inside its first lap (station < track length)
+        for i in ids:
+            self._rngs[int(i)] = rng
         if self.config.mode == "stochastic":
             self._path_ids[ids] = rng.integers(0, self.reference.n_paths, size=ids.size)
         else:
@@ -64,6 +79,8 @@ class DrivingReward:
     def __call__(self, batch: Any) -> tuple[np.ndarray, dict[str, np.ndarray]]:
         n = np.shape(batch.station_m)[0]
         self._ensure_size(n)
+        if self.config.mode == "stochastic" and self.config.path_per_lap:
+            self._new_laps(np.asarray(batch.station_m, dtype=np.float64))
         # The lap-periodic grid makes the cumulative station and the station in lap agree.
         d_h, v_h = self.reference.at(self._path_ids[:n], batch.station_in_lap_m)
         inputs = TermInputs(
@@ -86,3 +103,19 @@ class DrivingReward:
         terms[TERMINATION_TERM] = np.where(terminated, self.config.termination_reward, 0.0)
         total = np.sum(np.stack(list(terms.values())), axis=0)
         return total, terms
+
+    def _new_laps(self, station_m: np.ndarray) -> None:
+        length = float(self.reference.track_length_m)  # type: ignore[arg-type]
+        lap = np.floor(station_m / length).astype(np.int64)
+        for i in np.flatnonzero(lap != self._lap[: lap.size]):
+            rng = self._rngs.get(int(i))
+            if rng is not None:
+                self._path_ids[i] = rng.integers(0, self.reference.n_paths)
+        self._lap[: lap.size] = lap
+
+    def intent(self, station_in_lap_m: np.ndarray) -> np.ndarray:
+        """(n, INTENT_SIZE) float32: each car's reference path against the mean path at
+        the intent offsets ahead of `station_in_lap_m` (n,); zeros in deterministic mode."""
+        n = np.shape(station_in_lap_m)[0]
+        self._ensure_size(n)
+        return intent_features(self.reference, self._path_ids[:n], station_in_lap_m, self._mean)

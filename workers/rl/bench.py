@@ -166,7 +166,7 @@ def best_point(points: list[dict[str, Any]]) -> dict[str, Any]:
 
 def run_seed(args: argparse.Namespace, seed: int, out: Path, command: str) -> dict[str, Any]:
     """Train one seed for args.minutes, evaluate, score; returns its JSON-line object."""
-    from workers.pipeline.evaluation import evaluate_policy, evaluation_env
+    from workers.pipeline.evaluation import evaluate_policy, policy_env
     from workers.pipeline.plots import comparison_png
     from workers.pipeline.training import setup_training
     from workers.rewards.config import RewardConfig
@@ -193,9 +193,8 @@ def run_seed(args: argparse.Namespace, seed: int, out: Path, command: str) -> di
     if args.resume is not None:
         trainer.load(args.resume)
     band = trainer.human_band
-    eval_env = evaluation_env(config.track, config.layout, config.layout_seed, args.eval_rounds,
-                              config.sensor_range_m, config.lookahead_features,
-                         config.curvature_preview)  # fmt: skip
+    eval_env = policy_env(config, band, config.track, config.layout, config.layout_seed,
+                          args.eval_rounds)  # fmt: skip
     returns: list[float] = []
     switch = None
     if args.preset in SECOND_STAGES:
@@ -252,9 +251,7 @@ def run_seed(args: argparse.Namespace, seed: int, out: Path, command: str) -> di
                        metrics_rows=read_metrics(out / "metrics.jsonl"),
                        marks={"second stage": switch.switched["minutes"]}
                        if switch is not None and switch.switched else None)  # fmt: skip
-    env = evaluation_env(config.track, config.layout, config.layout_seed, args.rounds,
-                         config.sensor_range_m, config.lookahead_features,
-                         config.curvature_preview)  # fmt: skip
+    env = policy_env(config, band, config.track, config.layout, config.layout_seed, args.rounds)
 
     def test_drives(
         policy: Any, validated: bool

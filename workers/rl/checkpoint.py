@@ -23,18 +23,18 @@ import torch
 
 from workers.errors import UserError
 from workers.rl.config import TrainConfig
+from workers.rl.inputs import input_size
 from workers.rl.networks import MDNActorCritic
-from workers.sim.observation import state_size
 
 FORMAT = "drivelab.ppo_mdn/1"
 
 
 def policy_from_config(config: TrainConfig) -> MDNActorCritic:
     """The networks a config trains; the input is the env's state (310, + 7 with the
-    look-ahead features, + 6 with the curvature preview; a checkpoint without those fields
-    has neither)."""
+    look-ahead features, + 6 with the curvature preview, + 10 with the intent features; a
+    checkpoint without those fields has none: `workers.rl.inputs`)."""
     return MDNActorCritic(
-        obs_dim=state_size(config.lookahead_features, config.curvature_preview),
+        obs_dim=input_size(config),
         n_components=config.n_components,
         hidden_sizes=config.hidden_sizes,
         max_variance=config.max_variance,

@@ -61,6 +61,8 @@ class TrainConfig:
     sensor_range_m: float = RANGE_M  # the field of view: rays and obstacle features (paper: 300)
     lookahead_features: bool = False  # add curvature and next barricade beyond the sensor (317 in)
     curvature_preview: bool = False  # add the road's curvature 0-250 m ahead of the car (6 more in)
+    # Tell the policy its stochastic reward's path: 10 more in (workers/rewards/intent.py).
+    intent_features: bool = False  # add the reward path's offset from the mean, 0-200 m ahead
     reward: RewardConfig = field(default_factory=lambda: RewardConfig(mode="stochastic"))
     reference_path: str | None = None  # HumanReference .npz or expert folder; None: build
     expert_seed: int = 0  # seed of the synthetic expert's session and of its GP sample paths
@@ -149,6 +151,16 @@ class TrainConfig:
             )
         if not 0.0 < self.rsi_speed_kmh[0] <= self.rsi_speed_kmh[1]:
             raise UserError("rsi_speed_kmh must be (low, high) with 0 < low <= high")
+        if self.intent_features and self.reward.mode != "stochastic":
+            raise UserError(
+                "intent_features tells the policy its stochastic reward's path: train with "
+                "--mode stochastic (the deterministic reward has one path, the mean)"
+            )
+        if self.intent_features and (self.layout_pool or self.track_pool):
+            raise UserError(
+                "intent_features needs one road (its expert's paths); drop --layout-pool "
+                "and --track-pool, or the intent features"
+            )
 
     def lr_decay_factor(self, minutes: float) -> float:
         """The step size's share after `minutes` of training under the time-based decay:

@@ -80,7 +80,8 @@ class Trainer:
                 f"env states have shape {space.shape} but the policy takes "
                 f"{self.policy.obs_dim} values; build the env with "
                 f"lookahead_features={config.lookahead_features} and "
-                f"curvature_preview={config.curvature_preview}"
+                f"curvature_preview={config.curvature_preview}, wrapped in IntentObservation "
+                f"if intent_features (here {config.intent_features})"
             )
         self.optimizer = torch.optim.Adam(
             self.policy.parameters(), lr=config.learning_rate, eps=1e-5
@@ -177,6 +178,7 @@ class Trainer:
             "num_envs",
             "lookahead_features",
             "curvature_preview",
+            "intent_features",
         ):
             if getattr(saved, key) != getattr(self.config, key):
                 raise ValueError(
