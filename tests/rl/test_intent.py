@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 import torch
 
-from tests.rl.test_real_sim import flat_reference
+from tests.rl.test_real_sim import flat_reference, short_training
 from workers.cli.main import main
 from workers.errors import UserError
 from workers.pipeline.evaluation import intent_reward, policy_env
@@ -149,15 +149,7 @@ def test_an_intent_policy_without_an_expert_path_is_refused() -> None:
 def test_train_with_intent_then_evaluate_tells_the_policy_paths(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    ref = flat_reference(tmp_path / "ref.npz")
-    run = tmp_path / "run"
-    rc = main([
-        "train", "--steps", "512", "--out", str(run), "--reference", str(ref),
-        "--num-envs", "8", "--set", "hidden_sizes=[32,32]", "--set", "batch_size=256",
-        "--mode", "stochastic", "--intent-features", "--no-progress",
-    ])  # fmt: skip
-    assert rc == 0
-    ckpt = run / "checkpoints" / "last.pt"
+    ckpt = short_training(tmp_path, "--mode", "stochastic", "--intent-features")
     policy, config, state = load_policy(ckpt)
     assert config.intent_features and state["global_step"] == 512
     assert policy.obs_dim == 310 + INTENT_SIZE

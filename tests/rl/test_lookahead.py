@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 import torch
 
-from tests.rl.test_real_sim import flat_reference
+from tests.rl.test_real_sim import short_training
 from workers.cli.main import main
 from workers.rl.checkpoint import load_policy, policy_from_config, save_checkpoint
 from workers.rl.config import TrainConfig
@@ -55,15 +55,7 @@ def test_a_trainer_refuses_an_env_of_the_wrong_state_size(tmp_path: Path) -> Non
 def test_train_with_road_features_then_evaluate_rebuilds_the_state(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    ref = flat_reference(tmp_path / "ref.npz")
-    run = tmp_path / "run"
-    rc = main([
-        "train", "--steps", "512", "--out", str(run), "--reference", str(ref),
-        "--num-envs", "8", "--set", "hidden_sizes=[32,32]", "--set", "batch_size=256",
-        "--lookahead-features", "--curvature-preview", "--no-progress",
-    ])  # fmt: skip
-    assert rc == 0
-    ckpt = run / "checkpoints" / "last.pt"
+    ckpt = short_training(tmp_path, "--lookahead-features", "--curvature-preview")
     policy, config, state = load_policy(ckpt)
     assert config.lookahead_features and config.curvature_preview
     assert state["global_step"] == 512 and policy.obs_dim == 317 + 6

@@ -28,6 +28,20 @@ def flat_reference(path: Path, d_m: float = 3.0, v_kmh: float = 70.0) -> Path:
     return path
 
 
+def short_training(tmp_path: Path, *flags: str) -> Path:
+    """A 512-step real-simulator training on `flat_reference` with extra `drivelab train`
+    flags; returns its last checkpoint."""
+    ref = flat_reference(tmp_path / "ref.npz")
+    run = tmp_path / "run"
+    rc = main([
+        "train", "--steps", "512", "--out", str(run), "--reference", str(ref),
+        "--num-envs", "8", "--set", "hidden_sizes=[32,32]", "--set", "batch_size=256",
+        "--no-progress", *flags,
+    ])  # fmt: skip
+    assert rc == 0
+    return run / "checkpoints" / "last.pt"
+
+
 @pytest.fixture(scope="module")
 def trained(tmp_path_factory: pytest.TempPathFactory) -> Path:
     out = tmp_path_factory.mktemp("train")

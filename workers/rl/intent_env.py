@@ -6,6 +6,7 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
+from gymnasium.vector import AutoresetMode
 from gymnasium.vector.utils import batch_space
 
 from workers.rewards.intent import INTENT_SIZE
@@ -22,8 +23,7 @@ class IntentObservation:
     """
 
     def __init__(self, env: Any, reward: Any) -> None:
-        mode = getattr(getattr(env, "autoreset_mode", None), "value", None)
-        if mode == "SameStep":
+        if getattr(env, "autoreset_mode", None) == AutoresetMode.SAME_STEP:
             raise ValueError("IntentObservation does not rewrite final_obs: use autoreset off")
         self.env = env
         self.reward = reward
