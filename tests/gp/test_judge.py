@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from workers.errors import UserError
 from workers.gp.judge import Trace, c2st, wilson_interval
 
 LENGTH_M = 600.0
@@ -58,3 +59,16 @@ def test_wilson_interval_matches_the_formula() -> None:
     assert lo == pytest.approx(0.4038, abs=1e-4) and hi == pytest.approx(0.5962, abs=1e-4)
     lo, hi = wilson_interval(100, 100)
     assert hi == 1.0 and lo == pytest.approx(0.9630, abs=1e-4)
+
+
+def test_one_feature_tells_only_what_it_measures() -> None:
+    """A torque 0.05 higher all along (its steps unchanged) is told by the window's mean,
+    not by the size of its steps."""
+    t = _driver(0.1, 12, 1)
+    t.channels["torque"] = t.channels["torque"] + 0.05
+    ref, base = _driver(0.1, 12, 2), _driver(0.1, 12, 3)
+    by_mean = c2st(t, ref, base, LENGTH_M, channels=("torque",), features=("mean",))
+    by_step = c2st(t, ref, base, LENGTH_M, channels=("torque",), features=("mean_abs_step",))
+    assert by_mean.accuracy > 0.9 and by_step.accuracy < 0.7
+    with pytest.raises(UserError, match="choose from mean, std"):
+        c2st(t, ref, base, LENGTH_M, features=("median",))

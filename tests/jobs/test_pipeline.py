@@ -111,6 +111,38 @@ def test_train_and_evaluate(seeded: tuple[Database, int]) -> None:
     assert steps == [512 * k for k in range(1, 7)]
 
 
+def test_an_intent_run_trains_and_evaluates_through_the_jobs(
+    seeded: tuple[Database, int],
+) -> None:
+    """A policy told its path (intent features) goes through the service as any other: the
+    evaluation job tells it paths of the expert GP that its checkpoint carries."""
+    from workers.rl.checkpoint import load_policy
+    from workers.rl.inputs import INTENT_SIZE, input_size
+
+    database, exp_id = seeded
+    overrides = {"dynamic_batch": False, "intent_features": True,
+                 "reward": {"path_per_lap": True}}  # fmt: skip
+    config_in = {**TRAIN, "overrides": overrides}
+    with database.write() as s:
+        run, job = create_run(s, exp_id, RunIn(name="intent", seed=7, config=config_in))
+        run_id = run.id
+        create_job(s, "evaluate", {"run_id": run_id, "rounds": 1}, after_job_id=job.id)
+    worker_loop(database, "w", threading.Event(), FAST)
+    with database.read() as s:
+        jobs = s.scalars(select(Job).where(Job.kind.in_(["train", "evaluate"]))).all()
+        statuses = {j.kind: (j.status, j.error) for j in jobs if j.params["run_id"] == run_id}
+        assert statuses == {"train": ("succeeded", ""), "evaluate": ("succeeded", "")}
+        ck = s.scalars(select(Checkpoint).where(Checkpoint.run_id == run_id)
+                       .order_by(Checkpoint.step.desc())).first()  # fmt: skip
+        ev = s.scalars(select(Evaluation).where(Evaluation.run_id == run_id)).one()
+        assert ev.rounds == 1 and "band" in ev.similarity
+        assert s.scalars(select(Drive).where(Drive.evaluation_id == ev.id)).all()
+    assert ck is not None
+    _, config, _ = load_policy(database.artifact_dir / ck.path)
+    assert config.intent_features and config.reward.path_per_lap
+    assert input_size(config) == input_size(None) + INTENT_SIZE
+
+
 def _train_in_child(url: str) -> None:
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
     worker_loop(open_database(url, migrate=False), "victim", threading.Event(), FAST)

@@ -58,3 +58,30 @@ def test_the_table_and_the_cli_refusals(tmp_path: Path, capsys) -> None:
     with pytest.raises(SystemExit):
         judge_channels.main([str(tmp_path / "missing.pt"), "--rounds", "1"])
     assert "--rounds" in capsys.readouterr().err
+
+
+def test_mean_abs_step_counts_steps_within_rounds_only() -> None:
+    # Two rounds of a ramp rising 0.5 per step; the jump between the rounds (9.5 -> 0) is
+    # not a step of the driving.
+    ramp = 0.5 * np.arange(20.0)
+    run = SimpleNamespace(
+        round_ids=np.repeat([0, 1], 20),
+        channels=lambda: {"D": np.concatenate([ramp, ramp]), "V": np.full(40, 80.0)},
+    )
+    steps = judge_channels.mean_abs_step(run)
+    assert steps["D"] == pytest.approx(0.5) and steps["V"] == 0.0
+    assert steps["steering"] is None and steps["torque"] is None  # a static reference's
+    lines = judge_channels.step_table([{"driver": "x", "kind": "static", "mean_abs_step": steps}])
+    assert lines.splitlines()[2] == "| x | static | 0.5000 | 0.0000 | — | — |"
+
+
+def test_by_feature_finds_the_jitter_in_the_steps_of_the_torque() -> None:
+    t = _driver(0.1, 12, 1)
+    rng = np.random.default_rng(7)
+    t.channels["torque"] = t.channels["torque"] + 0.2 * rng.normal(size=t.station_in_lap.size)
+    acc = judge_channels.judge_by_feature(_run(t), _ctx())
+    assert set(acc) == {"D", "V", "steering", "torque"}
+    assert acc["torque"]["mean_abs_step"] > 0.9 and acc["torque"]["std_step"] > 0.9
+    assert acc["D"]["mean_abs_step"] < 0.7  # the same process in the other channels
+    table = judge_channels.feature_table([{"driver": "x", "by_feature": acc}]).splitlines()
+    assert table[0].startswith("| driver | channel | mean | std |") and len(table) == 6

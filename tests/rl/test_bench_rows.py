@@ -23,6 +23,8 @@ COMMITTED = (
     ("end of the run", FASTER, False),
     ("best validated", FASTER, True),
     ("end of the run", "bench_annealed_3seeds_2026-12-22", False),
+    ("end of the run", "bench_alone_3seeds_2026-12-22", False),
+    ("intent, end of the run", "bench_intent_3seeds_2026-12-22", False),
 )
 
 

@@ -157,3 +157,8 @@ def test_train_with_intent_then_evaluate_tells_the_policy_paths(
     assert main(["evaluate", str(ckpt), "--rounds", "1", "--json", "--no-scorecard"]) == 0
     out = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert "speed_bias_kmh" in out
+    # On another road without a band it would be told the training road's paths: refused.
+    elsewhere = ["--track", "gen314", "--layout", "alternating", "--layout-seed", "1"]
+    rc = main(["evaluate", str(ckpt), *elsewhere, "--rounds", "1", "--no-human-band",
+               "--no-scorecard"])  # fmt: skip
+    assert rc == 2 and "drop --no-human-band" in capsys.readouterr().err

@@ -110,3 +110,14 @@ def test_a_decaying_stage_that_starts_after_its_end_is_refused(tmp_path: Path) -
     trainer.elapsed_s = 300.0
     with pytest.raises(UserError, match="after its step size should be 0"):
         StageSwitch(DECAYING, by_minutes=60.0).offer(trainer, ready=True)
+
+
+def test_the_warm_up_raises_the_step_size_over_the_first_updates(tmp_path: Path) -> None:
+    trainer = make_toy_trainer(small_config(lr_warmup_updates=4), tmp_path)
+    rows: list[dict] = []
+    trainer.run(until_step=640, callbacks=[FunctionCallback(on_update=lambda t, r: rows.append(r))])
+    lrs = [r["charts/learning_rate"] for r in rows]
+    assert len(lrs) >= 6
+    assert lrs[:5] == pytest.approx([0.75e-4, 1.5e-4, 2.25e-4, 3e-4, 3e-4])
+    with pytest.raises(UserError, match="lr_warmup_updates"):
+        small_config(lr_warmup_updates=-1)

@@ -72,6 +72,10 @@ def wilson_interval(successes: int, n: int, z: float = Z_95) -> tuple[float, flo
     return (max(0.0, centre - half), min(1.0, centre + half))
 
 
+# The features of one channel's window, in the order `_window_features` returns them.
+FEATURES = ("mean", "std", "min", "max", "mean_abs_step", "std_step", "end_minus_start")
+
+
 def _window_features(x: np.ndarray) -> np.ndarray:
     d = np.diff(x)
     return np.array([x.mean(), x.std(), x.min(), x.max(), np.abs(d).mean(), d.std(), x[-1] - x[0]])
@@ -106,7 +110,7 @@ def windows(
             where.append(j)
             rounds.append(r)
     if not feats:
-        return np.zeros((0, 7 * len(channels))), np.zeros(0, np.int64), np.zeros(0)
+        return np.zeros((0, len(FEATURES) * len(channels))), np.zeros(0, np.int64), np.zeros(0)
     return np.array(feats), np.array(where, dtype=np.int64), np.array(rounds)
 
 
@@ -128,8 +132,11 @@ def c2st(
     track_length_m: float,
     seed: int = 0,
     channels: tuple[str, ...] | None = None,
+    features: tuple[str, ...] | None = None,
 ) -> JudgeResult:
-    """Cross-validated accuracy of telling `driver` from `reference` (both by windows)."""
+    """Cross-validated accuracy of telling `driver` from `reference` (both by windows).
+
+    `features`: judge on these of FEATURES only (of every channel); None: all of them."""
     from sklearn.ensemble import RandomForestClassifier
     from sklearn.model_selection import StratifiedGroupKFold
 
@@ -138,6 +145,9 @@ def c2st(
             c for c in CHANNELS
             if c in driver.channels and c in reference.channels and c in baseline.channels
         )  # fmt: skip
+    unknown = sorted(set(features or ()) - set(FEATURES))
+    if unknown or features == ():
+        raise UserError(f"judge features {unknown or '()'}: choose from {', '.join(FEATURES)}")
     fb, wb, _ = windows(baseline, track_length_m, channels)
     base = {int(w): fb[wb == w].mean(axis=0) for w in np.unique(wb)}
     fa, wa, ra = windows(driver, track_length_m, channels)
@@ -145,6 +155,10 @@ def c2st(
     fa, ka = _relative(fa, wa, base)
     fr, kr = _relative(fr, wr, base)
     ra, rr = ra[ka], rr[kr]
+    if features is not None:
+        cols = [c * len(FEATURES) + FEATURES.index(f) for c in range(len(channels))
+                for f in features]  # fmt: skip
+        fa, fr = fa[:, cols], fr[:, cols]
     rng = np.random.default_rng(seed)
     n = min(len(fa), len(fr))
     if n < N_FOLDS * 2 or np.unique(ra).size < 2 or np.unique(rr).size < 2:

@@ -437,6 +437,12 @@ def evaluate_checkpoint(
     place = (track, layout, layout_seed)
     band = state.get("human_band") or {}
     if not human_band and not same_road(place, own):
+        if getattr(config, "intent_features", False):
+            # Its paths are the road's expert's; a reference file is the training road's.
+            raise UserError(
+                "a policy with intent_features is told paths of the road's expert: evaluate "
+                "it on another road with the human band on (drop --no-human-band)"
+            )
         band = {"source": "none (human_band=False)"}
     elif same_road(place, own):
         if not band:

@@ -9,6 +9,10 @@ column the judge's cross-validated accuracy from the named channels only (50 % =
 them gives the driver away), against the same held-out expert session and with the same
 baseline subtraction. The agent drives its own road `--rounds` rounds in both modes; the
 reference drivers come from the scorecard's cache (driven once, minutes the first time).
+
+Beside the accuracies, each row has `mean_abs_step`: per channel, the mean |change| from one
+0.1 s step to the next within a round, the texture a judge sees (a throttle pumped harder
+than the expert's, a steering smoother than the expert's tremor).
 """
 
 from __future__ import annotations
@@ -20,6 +24,7 @@ from pathlib import Path
 from typing import Any
 
 from workers.errors import UserError
+from workers.gp.judge import CHANNELS
 
 # (column, channels): each channel alone, then the trajectory (D and V) and the controls
 # (steering and torque), then all four as the scorecard's judge sees them.
@@ -34,15 +39,22 @@ SUBSETS: tuple[tuple[str, tuple[str, ...]], ...] = (
 )
 
 
+def _traces(run: Any, ctx: Any) -> tuple[Any, Any, Any]:
+    """The judge's three traces: the driver, the held-out expert, the expert's fit session."""
+    from workers.gp.judge import Trace
+
+    ref, base = ctx.judge_reference, ctx.expert_fit
+    return (Trace(run.station_in_lap, run.round_ids, run.channels()),
+            Trace(ref.station_in_lap, ref.round_ids, ref.channels()),
+            Trace(base.station_in_lap, base.round_ids, base.channels()))  # fmt: skip
+
+
 def judge_by_channel(run: Any, ctx: Any, seed: int = 0) -> dict[str, float | None]:
     """The judge's accuracy on `run` (a DriverRun) per SUBSETS column; None where the run
     lacks a channel (a static reference has no controls) or has too few windows."""
-    from workers.gp.judge import Trace, c2st
+    from workers.gp.judge import c2st
 
-    ref, base = ctx.judge_reference, ctx.expert_fit
-    driver = Trace(run.station_in_lap, run.round_ids, run.channels())
-    reference = Trace(ref.station_in_lap, ref.round_ids, ref.channels())
-    baseline = Trace(base.station_in_lap, base.round_ids, base.channels())
+    driver, reference, baseline = _traces(run, ctx)
     out: dict[str, float | None] = {}
     for name, channels in SUBSETS:
         if not all(c in driver.channels for c in channels) or len(run.station_in_lap) == 0:
@@ -57,6 +69,48 @@ def judge_by_channel(run: Any, ctx: Any, seed: int = 0) -> dict[str, float | Non
     return out
 
 
+def judge_by_feature(run: Any, ctx: Any, seed: int = 0) -> dict[str, dict[str, float | None]]:
+    """The judge's accuracy from one feature of one channel (`workers.gp.judge.FEATURES`),
+    for every channel of `run`: which statistic of a 10 s window tells the driver."""
+    from workers.gp.judge import FEATURES, c2st
+
+    driver, reference, baseline = _traces(run, ctx)
+    out: dict[str, dict[str, float | None]] = {}
+    for name in CHANNELS:
+        if name not in driver.channels:
+            continue
+        row: dict[str, float | None] = {}
+        for feature in FEATURES:
+            try:
+                res = c2st(driver, reference, baseline, ctx.track_length_m, seed, (name,),
+                           (feature,))  # fmt: skip
+            except ValueError:  # too few windows (UserError is one)
+                row[feature] = None
+            else:
+                row[feature] = res.accuracy
+        out[name] = row
+    return out
+
+
+def mean_abs_step(run: Any) -> dict[str, float | None]:
+    """Per channel of `run`, the mean |x[t+1] - x[t]| over the steps within each round (a
+    step across two rounds is not a step); None for a channel the run lacks or a run
+    without two samples in a round."""
+    import numpy as np
+
+    channels = run.channels()
+    ids = np.asarray(run.round_ids)
+    same = ids[1:] == ids[:-1]
+    out: dict[str, float | None] = {}
+    for name in CHANNELS:
+        if name not in channels or not same.any():
+            out[name] = None
+            continue
+        d = np.diff(np.asarray(channels[name], dtype=np.float64))[same]
+        out[name] = float(np.abs(d).mean())
+    return out
+
+
 def table(rows: list[dict[str, Any]]) -> str:
     """Markdown: one row per driver, one column per channel subset."""
     head = ["driver", "kind", *(name for name, _ in SUBSETS)]
@@ -68,8 +122,35 @@ def table(rows: list[dict[str, Any]]) -> str:
     return "\n".join(lines)
 
 
-def measure(checkpoint: Path, rounds: int, seed: int = 0) -> list[dict[str, Any]]:
-    """Rows for the checkpoint's agent in both modes, then every reference driver."""
+def step_table(rows: list[dict[str, Any]]) -> str:
+    """Markdown: the mean |change| per 0.1 s step of each channel, one row per driver."""
+    lines = ["| driver | kind | " + " | ".join(f"{c} |Δ|" for c in CHANNELS) + " |",
+             "|" + "---|" * (2 + len(CHANNELS))]  # fmt: skip
+    for r in rows:
+        steps = r.get("mean_abs_step") or {}
+        cells = ["—" if steps.get(c) is None else f"{steps[c]:.4f}" for c in CHANNELS]
+        lines.append("| " + " | ".join([r["driver"], r["kind"], *cells]) + " |")
+    return "\n".join(lines)
+
+
+def feature_table(rows: list[dict[str, Any]]) -> str:
+    """Markdown: one row per driver and channel, one column per window feature."""
+    from workers.gp.judge import FEATURES
+
+    lines = ["| driver | channel | " + " | ".join(FEATURES) + " |",
+             "|" + "---|" * (2 + len(FEATURES))]  # fmt: skip
+    for r in rows:
+        for channel, accs in (r.get("by_feature") or {}).items():
+            cells = ["—" if accs.get(f) is None else f"{100 * accs[f]:.0f} %" for f in FEATURES]
+            lines.append("| " + " | ".join([r["driver"], channel, *cells]) + " |")
+    return "\n".join(lines)
+
+
+def measure(
+    checkpoint: Path, rounds: int, seed: int = 0, by_feature: bool = False
+) -> list[dict[str, Any]]:
+    """Rows for the checkpoint's agent in both modes, then every reference driver;
+    `by_feature` adds each row's `judge_by_feature` (a minute or two per driver)."""
     from workers.pipeline.evaluation import EVAL_ROUNDS, evaluate_checkpoint
     from workers.pipeline.references import run_from_trace
     from workers.pipeline.scorecard import reference_context
@@ -84,8 +165,14 @@ def measure(checkpoint: Path, rounds: int, seed: int = 0) -> list[dict[str, Any]
     ctx = reference_context(ev.track, ev.layout, ev.layout_seed,
                             int(getattr(ev.config, "expert_seed", 0)), EVAL_ROUNDS)  # fmt: skip
     runs += list(ctx.reference_runs or [])
-    return [{"driver": run.driver, "kind": run.kind, **judge_by_channel(run, ctx, seed)}
-            for run in runs]  # fmt: skip
+    rows = []
+    for run in runs:
+        row = {"driver": run.driver, "kind": run.kind, **judge_by_channel(run, ctx, seed),
+               "mean_abs_step": mean_abs_step(run)}  # fmt: skip
+        if by_feature:
+            row["by_feature"] = judge_by_feature(run, ctx, seed)
+        rows.append(row)
+    return rows
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -98,13 +185,18 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--rounds", type=int, default=7, help="rounds per mode (default 7)")
     p.add_argument("--seed", type=int, default=0, help="driving and judge seed")
     p.add_argument("--json", action="store_true", help="one JSON object instead of a table")
+    p.add_argument(
+        "--by-feature",
+        action="store_true",
+        help="also the judge from each window feature of each channel alone",
+    )
     args = p.parse_args(argv)
     if args.rounds < 2:
         p.error("--rounds: at least 2 (the judge's folds are rounds)")
     if not args.checkpoint.is_file():
         p.error(f"no checkpoint at {args.checkpoint}")
     try:
-        rows = measure(args.checkpoint, args.rounds, args.seed)
+        rows = measure(args.checkpoint, args.rounds, args.seed, args.by_feature)
     except UserError as exc:
         print(f"judge_channels: {exc}", file=sys.stderr)
         return 2
@@ -113,6 +205,11 @@ def main(argv: list[str] | None = None) -> int:
                           "synthetic": True, "rows": rows}))  # fmt: skip
     else:
         print(table(rows))
+        print()
+        print(step_table(rows))
+        if args.by_feature:
+            print()
+            print(feature_table(rows))
         print("(synthetic reference drivers; judge: 50 % = indistinguishable)")
     return 0
 

@@ -80,6 +80,9 @@ class TrainConfig:
     # then linearly to 0 at the end (minutes of training, the run's clock); None: off.
     lr_decay_start_minutes: float | None = None  # full step size until then (None: 0 minutes)
     lr_decay_end_minutes: float | None = None  # step size 0 from then on (None: no time decay)
+    # The step size rises linearly over the run's first N updates: a fine-tune's fresh Adam
+    # otherwise moves every weight of a trained policy by about the step size at once.
+    lr_warmup_updates: int = 0  # updates to reach the full step size (0: none)
     gamma: float = 0.98  # discount factor
     gae_lambda: float = 0.95  # GAE λ
     update_epochs: int = 5  # passes over each batch
@@ -149,6 +152,8 @@ class TrainConfig:
                 f"lr_decay_end_minutes ({end:g}) must be after lr_decay_start_minutes "
                 f"({start or 0.0:g}), and the start 0 or more"
             )
+        if self.lr_warmup_updates < 0:
+            raise UserError("lr_warmup_updates must be 0 (none) or more, e.g. 20")
         if not 0.0 < self.rsi_speed_kmh[0] <= self.rsi_speed_kmh[1]:
             raise UserError("rsi_speed_kmh must be (low, high) with 0 < low <= high")
         if self.intent_features and self.reward.mode != "stochastic":
@@ -170,6 +175,11 @@ class TrainConfig:
             return 1.0
         start = self.lr_decay_start_minutes or 0.0
         return min(1.0, max(0.0, (end - minutes) / (end - start)))
+
+    def lr_warmup_factor(self, update: int) -> float:
+        """The step size's share in the run's update number `update` (0 = the first)."""
+        n = self.lr_warmup_updates
+        return 1.0 if n <= 0 else min(1.0, (update + 1) / n)
 
     def to_dict(self) -> dict[str, Any]:
         d = asdict(self)

@@ -244,7 +244,7 @@ class Trainer:
         lr = cfg.learning_rate
         if cfg.anneal_lr:
             lr = cfg.learning_rate * max(0.0, 1.0 - self.global_step / cfg.total_steps)
-        lr *= cfg.lr_decay_factor(self.elapsed_s / 60.0)
+        lr *= cfg.lr_decay_factor(self.elapsed_s / 60.0) * cfg.lr_warmup_factor(self.update)
         for group in self.optimizer.param_groups:
             group["lr"] = lr
         if cfg.update_threads != cfg.torch_threads:
