@@ -116,8 +116,9 @@ def test_an_intent_run_trains_and_evaluates_through_the_jobs(
 ) -> None:
     """A policy told its path (intent features) goes through the service as any other: the
     evaluation job tells it paths of the expert GP that its checkpoint carries."""
+    from workers.rewards.intent import INTENT_SIZE
     from workers.rl.checkpoint import load_policy
-    from workers.rl.inputs import INTENT_SIZE, input_size
+    from workers.rl.inputs import input_size
 
     database, exp_id = seeded
     overrides = {"dynamic_batch": False, "intent_features": True,

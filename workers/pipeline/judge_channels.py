@@ -23,8 +23,10 @@ import sys
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from workers.errors import UserError
-from workers.gp.judge import CHANNELS
+from workers.gp.judge import CHANNELS, FEATURES, Trace, c2st
 
 # (column, channels): each channel alone, then the trajectory (D and V) and the controls
 # (steering and torque), then all four as the scorecard's judge sees them.
@@ -41,8 +43,6 @@ SUBSETS: tuple[tuple[str, tuple[str, ...]], ...] = (
 
 def _traces(run: Any, ctx: Any) -> tuple[Any, Any, Any]:
     """The judge's three traces: the driver, the held-out expert, the expert's fit session."""
-    from workers.gp.judge import Trace
-
     ref, base = ctx.judge_reference, ctx.expert_fit
     return (Trace(run.station_in_lap, run.round_ids, run.channels()),
             Trace(ref.station_in_lap, ref.round_ids, ref.channels()),
@@ -52,8 +52,6 @@ def _traces(run: Any, ctx: Any) -> tuple[Any, Any, Any]:
 def judge_by_channel(run: Any, ctx: Any, seed: int = 0) -> dict[str, float | None]:
     """The judge's accuracy on `run` (a DriverRun) per SUBSETS column; None where the run
     lacks a channel (a static reference has no controls) or has too few windows."""
-    from workers.gp.judge import c2st
-
     driver, reference, baseline = _traces(run, ctx)
     out: dict[str, float | None] = {}
     for name, channels in SUBSETS:
@@ -72,8 +70,6 @@ def judge_by_channel(run: Any, ctx: Any, seed: int = 0) -> dict[str, float | Non
 def judge_by_feature(run: Any, ctx: Any, seed: int = 0) -> dict[str, dict[str, float | None]]:
     """The judge's accuracy from one feature of one channel (`workers.gp.judge.FEATURES`),
     for every channel of `run`: which statistic of a 10 s window tells the driver."""
-    from workers.gp.judge import FEATURES, c2st
-
     driver, reference, baseline = _traces(run, ctx)
     out: dict[str, dict[str, float | None]] = {}
     for name in CHANNELS:
@@ -96,8 +92,6 @@ def mean_abs_step(run: Any) -> dict[str, float | None]:
     """Per channel of `run`, the mean |x[t+1] - x[t]| over the steps within each round (a
     step across two rounds is not a step); None for a channel the run lacks or a run
     without two samples in a round."""
-    import numpy as np
-
     channels = run.channels()
     ids = np.asarray(run.round_ids)
     same = ids[1:] == ids[:-1]
@@ -135,8 +129,6 @@ def step_table(rows: list[dict[str, Any]]) -> str:
 
 def feature_table(rows: list[dict[str, Any]]) -> str:
     """Markdown: one row per driver and channel, one column per window feature."""
-    from workers.gp.judge import FEATURES
-
     lines = ["| driver | channel | " + " | ".join(FEATURES) + " |",
              "|" + "---|" * (2 + len(FEATURES))]  # fmt: skip
     for r in rows:
@@ -150,7 +142,7 @@ def measure(
     checkpoint: Path, rounds: int, seed: int = 0, by_feature: bool = False
 ) -> list[dict[str, Any]]:
     """Rows for the checkpoint's agent in both modes, then every reference driver;
-    `by_feature` adds each row's `judge_by_feature` (a minute or two per driver)."""
+    `by_feature` adds each row's `judge_by_feature` (28 more judges per driver)."""
     from workers.pipeline.evaluation import EVAL_ROUNDS, evaluate_checkpoint
     from workers.pipeline.references import run_from_trace
     from workers.pipeline.scorecard import reference_context

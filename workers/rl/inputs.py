@@ -10,22 +10,19 @@ from __future__ import annotations
 
 from typing import Any
 
-from workers.rewards.intent import INTENT_NAMES, INTENT_SIZE
-from workers.sim.observation import state_names, state_size
-
-
-def input_size(config: Any) -> int:
-    """Values in a policy's input for a `TrainConfig` (a checkpoint's config may predate
-    the road and intent options: they are then off)."""
-    size = state_size(
-        getattr(config, "lookahead_features", False), getattr(config, "curvature_preview", False)
-    )
-    return size + (INTENT_SIZE if getattr(config, "intent_features", False) else 0)
+from workers.rewards.intent import INTENT_NAMES
+from workers.sim.observation import state_names
 
 
 def input_names(config: Any) -> list[str]:
-    """The name of every input in order, for widening a policy to new inputs."""
+    """The name of every input in order, for widening a policy to new inputs (a
+    checkpoint's config may predate the road and intent options: they are then off)."""
     names = state_names(
         getattr(config, "lookahead_features", False), getattr(config, "curvature_preview", False)
     )
     return names + (list(INTENT_NAMES) if getattr(config, "intent_features", False) else [])
+
+
+def input_size(config: Any) -> int:
+    """Values in a policy's input for a `TrainConfig`."""
+    return len(input_names(config))
