@@ -103,15 +103,18 @@ class EvalResult:
 def evaluation_env(
     track: str, layout: str, layout_seed: int | None, rounds: int,
     sensor_range_m: float | None = None, lookahead_features: bool = False,
-    curvature_preview: bool = False, intent: Any | None = None,
+    curvature_preview: bool = False, intent: Any | None = None, torque_lag_s: float = 0.0,
 ) -> Any:  # fmt: skip
     """The one-car env an evaluation drives: no reward, room for `rounds` rounds, and no
     autoreset (a crash ends an attempt; `workers.rl.evaluate.drive` starts the next).
     `sensor_range_m`: the field of view the policy learned with (default: the sim's);
     `lookahead_features`: whether its state had the road data past the sensor (7 values),
     `curvature_preview`: whether it had the curvature just ahead (6 values); `intent`: the
-    `DrivingReward` whose paths an intent policy is told (`intent_reward`; 10 values)."""
+    `DrivingReward` whose paths an intent policy is told (`intent_reward`; 10 values);
+    `torque_lag_s`: the pedal's lag between its torque command and the car
+    (`workers.rl.pedal_lag`)."""
     import workers.sim as sim
+    from workers.rl.pedal_lag import with_torque_lag
 
     extra = {} if sensor_range_m is None else {"sensor_range_m": float(sensor_range_m)}
     env = sim.BatchedDrivingEnv(
@@ -119,6 +122,7 @@ def evaluation_env(
         autoreset_mode="disabled", lookahead_features=bool(lookahead_features),
         curvature_preview=bool(curvature_preview), reward_fn=intent, **extra,
     )  # fmt: skip
+    env = with_torque_lag(env, torque_lag_s)
     if intent is None:
         return env
     from workers.rl.intent_env import IntentObservation
@@ -165,13 +169,14 @@ def policy_env(
     config: Any, band: dict[str, Any], track: str, layout: str, layout_seed: int | None,
     rounds: int,
 ) -> Any:  # fmt: skip
-    """`evaluation_env` for a policy trained with `config`: the sensor, road features and
-    intent features it learned with."""
+    """`evaluation_env` for a policy trained with `config`: the sensor, road features,
+    intent features and pedal lag it learned with."""
     return evaluation_env(track, layout, layout_seed, rounds,
                           getattr(config, "sensor_range_m", None),
                           getattr(config, "lookahead_features", False),
                           getattr(config, "curvature_preview", False),
-                          intent_reward(config, band))  # fmt: skip
+                          intent_reward(config, band),
+                          getattr(config, "torque_lag_s", 0.0) or 0.0)  # fmt: skip
 
 
 def band_measures(

@@ -230,13 +230,14 @@ def setup_training(
     roads of the bank (tests); the others come from the cache or are built (`progress`:
     a bar on stderr while building)."""
     from workers.rewards import DrivingReward
+    from workers.rl.pedal_lag import with_torque_lag
     from workers.rl.train import Trainer
 
     if expert is None:
         expert = training_expert(config, out_dir)
     if pool_roads(config) is None:
         reward_fn = DrivingReward(expert.reference.paths(config.reward.mode), config.reward)
-        env = training_env(config, reward_fn)
+        env = with_torque_lag(training_env(config, reward_fn), config.torque_lag_s)
         if config.intent_features:
             from workers.rl.intent_env import IntentObservation
 
@@ -246,6 +247,7 @@ def setup_training(
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     env, pooled_rsi = pooled_setup(config, out, expert, road_experts, progress)
+    env = with_torque_lag(env, config.torque_lag_s)
     # The checkpoint carries the run's own road's band (config.track/layout), as before.
     return Trainer(config, out, env, pooled_rsi, human_band(expert), meta)  # type: ignore[arg-type]
 

@@ -15,6 +15,8 @@ from workers.sim.start import START_SPEED_RANGE_KMH
 from workers.sim.tracks import TRACKS
 
 PolicyKind = Literal["mdn", "gaussian"]
+# Past a few seconds the throttle could not follow a barricade; a typo, not a pedal.
+MAX_TORQUE_LAG_S = 5.0
 
 
 @dataclass
@@ -63,6 +65,9 @@ class TrainConfig:
     curvature_preview: bool = False  # add the road's curvature 0-250 m ahead of the car (6 more in)
     # Tell the policy its stochastic reward's path: 10 more in (workers/rewards/intent.py).
     intent_features: bool = False  # add the reward path's offset from the mean, 0-200 m ahead
+    # The torque command reaches the car through a first-order lag of this time constant, as
+    # the synthetic driver's pedal does (workers/rl/pedal_lag.py; its PEDAL_SMOOTHING_S: 0.3).
+    torque_lag_s: float = 0.0  # s; 0: the command is the car's torque at once (the paper)
     reward: RewardConfig = field(default_factory=lambda: RewardConfig(mode="stochastic"))
     reference_path: str | None = None  # HumanReference .npz or expert folder; None: build
     expert_seed: int = 0  # seed of the synthetic expert's session and of its GP sample paths
@@ -118,6 +123,11 @@ class TrainConfig:
         self.rsi_speed_kmh = (float(self.rsi_speed_kmh[0]), float(self.rsi_speed_kmh[1]))
         self.layout_pool = _names(self.layout_pool, "layout_pool", LAYOUTS)
         self.track_pool = _names(self.track_pool, "track_pool", TRACKS)
+        if not 0.0 <= self.torque_lag_s <= MAX_TORQUE_LAG_S:
+            raise UserError(
+                f"torque_lag_s must be within 0-{MAX_TORQUE_LAG_S:g} s (0: no lag; the "
+                f"synthetic driver's pedal: 0.3), got {self.torque_lag_s}"
+            )
         if not 10.0 <= self.sensor_range_m <= MAX_SENSOR_RANGE_M:
             raise UserError(f"sensor_range_m must be within 10-{MAX_SENSOR_RANGE_M:.0f} m")
         if self.layout_bank_seeds < 1:
