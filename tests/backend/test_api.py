@@ -123,6 +123,7 @@ def test_training_options_are_checked_when_the_run_is_made(client: TestClient) -
         ({"reward": {"weights": {"fun": 1.0}}}, "unknown reward terms ['fun']"),
         ({"warp_speed": 9}, "unknown training options ['warp_speed']"),
         ({"num_envs": 8}, "set ['num_envs'] as fields"),
+        ({"torque_lag_s": -0.3}, "torque_lag_s must be within 0-5 s"),
     ]:
         r = client.post(url, json={"name": "r", "config": {"overrides": overrides}})
         assert r.status_code == 422, overrides

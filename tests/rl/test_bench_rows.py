@@ -25,6 +25,8 @@ COMMITTED = (
     ("end of the run", "bench_annealed_3seeds_2026-12-22", False),
     ("end of the run", "bench_alone_3seeds_2026-12-22", False),
     ("intent, end of the run", "bench_intent_3seeds_2026-12-22", False),
+    ("lag, end of the run", "bench_lag_3seeds_2026-12-23", False),
+    ("lag, best validated", "bench_lag_3seeds_2026-12-23", True),
 )
 
 
