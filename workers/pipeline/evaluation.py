@@ -176,7 +176,7 @@ def policy_env(
                           getattr(config, "lookahead_features", False),
                           getattr(config, "curvature_preview", False),
                           intent_reward(config, band),
-                          getattr(config, "torque_lag_s", 0.0) or 0.0)  # fmt: skip
+                          getattr(config, "torque_lag_s", 0.0))  # fmt: skip
 
 
 def band_measures(
