@@ -81,6 +81,11 @@ class RewardConfig:
     `path_per_lap` (stochastic mode): draw a new sample path at every lap, not once per
     episode (the paper's eq. 2), so that a policy told its path (`intent_features`) drives
     a different line each round, as the expert does.
+
+    `path_spread` (stochastic mode): the paths' deviation from their mean is scaled by
+    this; 1 is the expert's own spread, 0 the mean path. A training may raise it from 0 to
+    1 (`TrainConfig.path_spread_ramp_minutes`), so that it learns the mean line before the
+    expert's variations around it; evaluations always tell the expert's full spread.
     """
 
     mode: RewardMode = "deterministic"
@@ -88,8 +93,14 @@ class RewardConfig:
     termination_reward: float = PAPER_TERMINATION_REWARD
     termination_replaces: bool = True
     path_per_lap: bool = False
+    path_spread: float = 1.0  # share of the sample paths' deviation from their mean (1: all)
 
     def __post_init__(self) -> None:
+        if not 0.0 <= self.path_spread <= 1.0:
+            raise UserError(
+                f"reward.path_spread must be within 0-1 (1: the expert's spread, 0: the mean "
+                f"path), got {self.path_spread}"
+            )
         if self.mode not in ("deterministic", "stochastic"):
             raise UserError(
                 f"unknown reward mode {self.mode!r}; use 'deterministic' or 'stochastic'"

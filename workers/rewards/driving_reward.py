@@ -22,7 +22,8 @@ class DrivingReward:
     mode draws one of the K sample paths per car at each `reset` (a new episode), as the
     paper's eq. 2: the path stays fixed for the whole episode; with
     `config.path_per_lap` a new one is drawn each time a car starts a new lap (from the
-    generator its reset was given).
+    generator its reset was given). `config.path_spread` < 1 moves every path towards
+    their mean: the car is asked for mean + spread · (path − mean).
 
     `intent(station_in_lap_m)` gives each car's path against the mean just ahead
     (`workers.rewards.intent`): what a policy with intent features is told.
@@ -82,7 +83,7 @@ class DrivingReward:
         if self.config.mode == "stochastic" and self.config.path_per_lap:
             self._new_laps(np.asarray(batch.station_m, dtype=np.float64))
         # The lap-periodic grid makes the cumulative station and the station in lap agree.
-        d_h, v_h = self.reference.at(self._path_ids[:n], batch.station_in_lap_m)
+        d_h, v_h = self._targets(self._path_ids[:n], batch.station_in_lap_m)
         inputs = TermInputs(
             speed_kmh=np.asarray(batch.speed_kmh, dtype=np.float64),
             track_position_m=np.asarray(batch.track_position_m, dtype=np.float64),
@@ -104,6 +105,14 @@ class DrivingReward:
         total = np.sum(np.stack(list(terms.values())), axis=0)
         return total, terms
 
+    def _targets(self, path_ids: np.ndarray, station_m: Any) -> tuple[np.ndarray, np.ndarray]:
+        d_h, v_h = self.reference.at(path_ids, station_m)
+        spread = float(self.config.path_spread)
+        if spread == 1.0 or self.config.mode != "stochastic":
+            return d_h, v_h
+        d_m, v_m = self._mean.at(np.zeros_like(path_ids), station_m)
+        return d_m + spread * (d_h - d_m), v_m + spread * (v_h - v_m)
+
     def _new_laps(self, station_m: np.ndarray) -> None:
         length = float(self.reference.track_length_m)  # type: ignore[arg-type]
         lap = np.floor(station_m / length).astype(np.int64)
@@ -118,4 +127,5 @@ class DrivingReward:
         the intent offsets ahead of `station_in_lap_m` (n,); zeros in deterministic mode."""
         n = np.shape(station_in_lap_m)[0]
         self._ensure_size(n)
-        return intent_features(self.reference, self._path_ids[:n], station_in_lap_m, self._mean)
+        return intent_features(self.reference, self._path_ids[:n], station_in_lap_m, self._mean,
+                               float(self.config.path_spread))  # fmt: skip

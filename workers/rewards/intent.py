@@ -30,18 +30,21 @@ def intent_features(
     path_ids: np.ndarray,
     station_in_lap_m: np.ndarray,
     mean: ReferencePaths | None = None,
+    spread: float = 1.0,
 ) -> np.ndarray:
-    """(n, INTENT_SIZE) float32: (path − mean) / scale of D at each offset, then of V.
+    """(n, INTENT_SIZE) float32: spread · (path − mean) / scale of D at each offset, then
+    of V.
 
     Car i follows `paths` row `path_ids[i]`; `mean` (default: `mean_path(paths)`) is the
-    path the offsets are taken from."""
+    path the offsets are taken from; `spread` is the reward's `path_spread` (the share of
+    the offset that the reward asks for)."""
     s = np.asarray(station_in_lap_m, dtype=np.float64)[:, None] + np.asarray(INTENT_OFFSETS_M)
     rows = np.asarray(path_ids, dtype=np.int64)[:, None]
     d_path, v_path = paths.at(rows, s)
     mean = mean_path(paths) if mean is None else mean
     d_mean, v_mean = mean.at(np.zeros_like(rows), s)
-    d = np.clip((d_path - d_mean) / INTENT_D_SCALE_M, -1.0, 1.0)
-    v = np.clip((v_path - v_mean) / INTENT_V_SCALE_KMH, -1.0, 1.0)
+    d = np.clip(spread * (d_path - d_mean) / INTENT_D_SCALE_M, -1.0, 1.0)
+    v = np.clip(spread * (v_path - v_mean) / INTENT_V_SCALE_KMH, -1.0, 1.0)
     return np.concatenate([d, v], axis=1).astype(np.float32)
 
 

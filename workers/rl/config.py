@@ -69,6 +69,9 @@ class TrainConfig:
     # the synthetic driver's pedal does (workers/rl/pedal_lag.py; its PEDAL_SMOOTHING_S: 0.3).
     torque_lag_s: float = 0.0  # s; 0: the command is the car's torque at once (the paper)
     reward: RewardConfig = field(default_factory=lambda: RewardConfig(mode="stochastic"))
+    # A curriculum for the stochastic reward: its paths start at their mean and reach the
+    # expert's spread at this minute of training (reward.path_spread rises linearly).
+    path_spread_ramp_minutes: float | None = None  # minutes to the full spread (None: at once)
     reference_path: str | None = None  # HumanReference .npz or expert folder; None: build
     expert_seed: int = 0  # seed of the synthetic expert's session and of its GP sample paths
     reward_scale: float = 0.01  # multiplies the reward the learner sees (logs: unscaled)
@@ -171,11 +174,27 @@ class TrainConfig:
                 "intent_features tells the policy its stochastic reward's path: train with "
                 "--mode stochastic (the deterministic reward has one path, the mean)"
             )
+        ramp = self.path_spread_ramp_minutes
+        if ramp is not None and not ramp > 0.0:
+            raise UserError(
+                f"path_spread_ramp_minutes must be more than 0 minutes (None: the full spread "
+                f"from the start), got {ramp:g}"
+            )
+        if ramp is not None and self.reward.mode != "stochastic":
+            raise UserError(
+                "path_spread_ramp_minutes ramps the stochastic reward's paths: train with "
+                "--mode stochastic, or drop it"
+            )
         if self.intent_features and (self.layout_pool or self.track_pool):
             raise UserError(
                 "intent_features needs one road (its expert's paths); drop --layout-pool "
                 "and --track-pool, or the intent features"
             )
+
+    def path_spread_at(self, minutes: float) -> float:
+        """The stochastic reward's path_spread after `minutes` of training under the ramp."""
+        ramp = self.path_spread_ramp_minutes
+        return 1.0 if ramp is None else min(1.0, max(0.0, minutes / ramp))
 
     def lr_decay_factor(self, minutes: float) -> float:
         """The step size's share after `minutes` of training under the time-based decay:

@@ -208,6 +208,10 @@ class Trainer:
         if self.obs is None:
             self.reset_all()
         assert self.obs is not None
+        if cfg.path_spread_ramp_minutes is not None:
+            # The reward holds this same RewardConfig; set before the rollout, from the run's
+            # clock alone, so a resumed run asks for the spread the original did.
+            cfg.reward.path_spread = cfg.path_spread_at(self.elapsed_s / 60.0)
         t0 = time.perf_counter()
         b = self.batch.batch_size
         num_steps = max(1, b // self.num_envs)
@@ -270,6 +274,7 @@ class Trainer:
             "charts/max_episode_length": self.batch.max_length,
             "charts/learning_rate": lr,
             "charts/stage": self.stage,
+            "charts/path_spread": cfg.reward.path_spread,
             "charts/action_clip_fraction": rollout.clipped_fraction,
             "charts/SPS": rollout.num_transitions / max(t2 - t0, 1e-9),
             "charts/rollout_s": t1 - t0,
