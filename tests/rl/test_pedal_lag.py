@@ -17,7 +17,8 @@ from workers.pipeline.evaluation import policy_env
 from workers.rl.checkpoint import load_policy
 from workers.rl.config import TrainConfig
 from workers.rl.evaluate import drive
-from workers.rl.pedal_lag import TorqueLag, lag_factor, with_torque_lag
+from workers.rl.pedal_lag import TorqueLag, with_torque_lag
+from workers.sim.lag import lag_factor
 
 
 def _env(n: int = 2) -> TorqueLag:
@@ -26,9 +27,13 @@ def _env(n: int = 2) -> TorqueLag:
 
 
 def test_the_lag_is_the_synthetic_drivers_pedal_filter() -> None:
-    # workers.human.driver: torque += beta * (pedal - torque), beta = dt / (0.3 s + dt).
+    # workers.human.driver: torque += beta * (pedal - torque), beta = dt / (0.3 s + dt):
+    # each 0.1 s step closes a quarter of the gap.
     assert lag_factor(PEDAL_SMOOTHING_S) == pytest.approx(DT_S / (PEDAL_SMOOTHING_S + DT_S))
+    assert lag_factor(PEDAL_SMOOTHING_S) == pytest.approx(0.25)
     assert lag_factor(0.0) == 1.0
+    with pytest.raises(ValueError, match="0 s"):
+        lag_factor(-0.1)
 
 
 def test_a_held_command_reaches_the_car_step_by_step_and_steering_does_not_lag() -> None:

@@ -23,6 +23,7 @@ from workers.sim.car import (
     UNDERSTEER_S2_PER_M2,
     WHEELBASE_M,
 )
+from workers.sim.lag import lag_factor
 from workers.sim.track import Track
 
 DT_S = 1.0 / POLICY_FREQUENCY_HZ
@@ -74,7 +75,7 @@ class SyntheticDriver:
         curvature = float(self.track.curvature(s_now + 0.5 * preview)) - 2.0 * error / preview**2
         wheel = np.arctan(WHEELBASE_M * curvature) * (1.0 + UNDERSTEER_S2_PER_M2 * v * v)
         command = wheel / MAX_STEER_RAD
-        alpha = DT_S / (self.p.steer_smoothing_s + DT_S)
+        alpha = lag_factor(self.p.steer_smoothing_s)
         self.tremor = 0.7 * self.tremor + self.p.steer_noise * self.rng.normal()
         self.steer += alpha * (command - self.steer)
         steer = float(np.clip(self.steer + self.tremor, -1.0, 1.0))
@@ -84,6 +85,6 @@ class SyntheticDriver:
         hold = (DRAG_PER_M * v * v + ROLLING_MPS2) / ACCEL_MAX_MPS2
         pedal = hold + SPEED_GAIN_PER_KMH * (aim_v - v_kmh)
         pedal += self.p.pedal_noise * self.rng.normal()
-        beta = DT_S / (PEDAL_SMOOTHING_S + DT_S)
+        beta = lag_factor(PEDAL_SMOOTHING_S)
         self.torque += beta * (float(np.clip(pedal, -1.0, 1.0)) - self.torque)
         return np.array([steer, self.torque])

@@ -1,10 +1,10 @@
 """A vector driving env whose torque command reaches the car through a pedal's lag.
 
 The policy's torque output is a command; the car's torque follows it through a first-order
-lag, the same discrete filter as the synthetic driver's foot (`workers.human.driver`:
-`torque += beta * (pedal - torque)`, `beta = dt / (lag + dt)`). A person's pedal cannot jump
-from one 0.1 s step to the next; a policy's output can, and the throttle's steps are what
-tells the agent from the expert (README, "What gives the intent agent away").
+lag, the same discrete filter (`workers.sim.lag`) as the synthetic driver's foot
+(`workers.human.driver`). A person's pedal cannot jump from one 0.1 s step to the next; a
+policy's output can, and the throttle's steps are what tells the agent from the expert
+(README, "What gives the intent agent away").
 
 The state stays Markov: it carries the car's current torque (`OBS_NAMES` "torque"), which is
 the filter's state, so the wrapper reads it back from every observation instead of keeping
@@ -17,18 +17,10 @@ from typing import Any
 
 import numpy as np
 
-from workers.sim.car import POLICY_FREQUENCY_HZ
+from workers.sim.lag import lag_factor
 from workers.sim.observation import OBS_NAMES
 
-STEP_S = 1.0 / POLICY_FREQUENCY_HZ
 TORQUE_INDEX = OBS_NAMES.index("torque")  # in the state's current observation
-
-
-def lag_factor(lag_s: float) -> float:
-    """The share of the gap between command and torque that one policy step closes."""
-    if lag_s < 0:
-        raise ValueError(f"a lag is 0 s (none) or more, got {lag_s}")
-    return STEP_S / (lag_s + STEP_S)
 
 
 class TorqueLag:
