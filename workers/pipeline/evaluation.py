@@ -179,21 +179,10 @@ def policy_env(
                           getattr(config, "torque_lag_s", 0.0))  # fmt: skip
 
 
-def band_measures(
-    station_in_lap: np.ndarray, d: np.ndarray, v: np.ndarray, band: dict[str, Any]
-) -> dict[str, float]:
-    """The agent's points against the human band at the same stations (NaN without a
-    band or without points)."""
-    from workers.gp.estimator import BAND_Z_99
+def band_at(band: dict[str, Any], station_in_lap: np.ndarray) -> dict[str, np.ndarray]:
+    """The human band's `D_mean`, `D_std`, `V_mean`, `V_std` at the given stations."""
     from workers.rewards.reference import HumanReference
 
-    nan = float("nan")
-    if "D_mean" not in band:
-        return dict.fromkeys(("D_in_band", "V_in_band", "speed_bias_kmh", "D_mae_m", "V_mae_kmh"),
-                             nan)  # fmt: skip
-    if len(station_in_lap) == 0:
-        return {"D_in_band": 0.0, "V_in_band": 0.0, "speed_bias_kmh": nan, "D_mae_m": nan,
-                "V_mae_kmh": nan}  # fmt: skip
     ref = HumanReference(
         grid_step_m=float(band["grid_step_m"]),
         track_length_m=float(band["track_length_m"]),
@@ -204,7 +193,24 @@ def band_measures(
         D_samples=np.zeros((0, 0)),
         V_samples=np.zeros((0, 0)),
     )
-    at = ref.band_at(station_in_lap)
+    return ref.band_at(station_in_lap)
+
+
+def band_measures(
+    station_in_lap: np.ndarray, d: np.ndarray, v: np.ndarray, band: dict[str, Any]
+) -> dict[str, float]:
+    """The agent's points against the human band at the same stations (NaN without a
+    band or without points)."""
+    from workers.gp.estimator import BAND_Z_99
+
+    nan = float("nan")
+    if "D_mean" not in band:
+        return dict.fromkeys(("D_in_band", "V_in_band", "speed_bias_kmh", "D_mae_m", "V_mae_kmh"),
+                             nan)  # fmt: skip
+    if len(station_in_lap) == 0:
+        return {"D_in_band": 0.0, "V_in_band": 0.0, "speed_bias_kmh": nan, "D_mae_m": nan,
+                "V_mae_kmh": nan}  # fmt: skip
+    at = band_at(band, station_in_lap)
     return {
         "D_in_band": float(np.mean(np.abs(d - at["D_mean"]) <= BAND_Z_99 * at["D_std"])),
         "V_in_band": float(np.mean(np.abs(v - at["V_mean"]) <= BAND_Z_99 * at["V_std"])),
