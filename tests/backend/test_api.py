@@ -124,6 +124,8 @@ def test_training_options_are_checked_when_the_run_is_made(client: TestClient) -
         ({"warp_speed": 9}, "unknown training options ['warp_speed']"),
         ({"num_envs": 8}, "set ['num_envs'] as fields"),
         ({"torque_lag_s": -0.3}, "torque_lag_s must be within 0-5 s"),
+        ({"path_spread_ramp_minutes": 0}, "path_spread_ramp_minutes must be more than 0"),
+        ({"reward": {"path_spread": 2}}, "reward.path_spread must be within 0-1"),
     ]:
         r = client.post(url, json={"name": "r", "config": {"overrides": overrides}})
         assert r.status_code == 422, overrides

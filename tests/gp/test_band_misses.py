@@ -111,3 +111,31 @@ def test_the_cli_measures_the_agent_and_the_references_against_one_band(
     with pytest.raises(SystemExit):
         cli.main([str(tmp_path / "missing.pt")])
     assert "no checkpoint at" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(
+    ("label", "file", "driver"),
+    [
+        ("participant-1 (held-out session)", "shipped_agent", "participant-1 (held-out session)"),
+        ("shipped `agent.pt` (deterministic reward)", "shipped_agent", "agent (deterministic)"),
+        ("curriculum seed 3", "seed-3", "agent (deterministic)"),
+        ("control seed 1 (no ramp)", "control-seed-1", "agent (deterministic)"),
+        ("participant-2", "shipped_agent", "participant-2"),
+        ("baseline", "shipped_agent", "baseline"),
+    ],
+)
+def test_the_readme_table_is_the_committed_runs(label: str, file: str, driver: str) -> None:
+    import json
+
+    repo = Path(__file__).resolve().parents[2]
+    folder = repo / "workers/rl/pretrained/bench_curriculum_3seeds_2026-12-25/band_misses"
+    rows = json.loads((folder / f"{file}.json").read_text())["rows"]
+    parts = {p["section"]: p for p in next(r for r in rows if r["driver"] == driver)["sections"]}
+
+    def cell(p: dict) -> str:
+        dev = f"{p['mean_dev_m']:+.2f}".replace("-", "−")
+        return f"{100 * p['out_of_band']:.1f} % ({dev}, {p['std_dev_m']:.2f} m)"
+
+    line = " | ".join([f"| {label}", f"{100 * (1 - parts['all']['out_of_band']):.1f} %",
+                       *(cell(parts[s]) for s in SECTIONS[:3])]) + " |"  # fmt: skip
+    assert line in (repo / "README.md").read_text(), line

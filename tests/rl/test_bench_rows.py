@@ -27,6 +27,7 @@ COMMITTED = (
     ("intent, end of the run", "bench_intent_3seeds_2026-12-22", False),
     ("lag, end of the run", "bench_lag_3seeds_2026-12-23", False),
     ("lag, best validated", "bench_lag_3seeds_2026-12-23", True),
+    ("curriculum, end of the run", "bench_curriculum_3seeds_2026-12-25", False),
 )
 
 
