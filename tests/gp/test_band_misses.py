@@ -113,11 +113,15 @@ def test_the_cli_measures_the_agent_and_the_references_against_one_band(
     assert "no checkpoint at" in capsys.readouterr().err
 
 
+AGENT = "agent (deterministic)"
+
+
 @pytest.mark.parametrize(
     ("label", "file", "driver"),
     [
         ("participant-1 (held-out session)", "shipped_agent", "participant-1 (held-out session)"),
         ("shipped `agent.pt` (deterministic reward)", "shipped_agent", "agent (deterministic)"),
+        ("intent fine-tune of `agent.pt` (60 + 28 min)", "intent_finetune", AGENT),
         ("curriculum seed 3", "seed-3", "agent (deterministic)"),
         ("control seed 1 (no ramp)", "control-seed-1", "agent (deterministic)"),
         ("participant-2", "shipped_agent", "participant-2"),
