@@ -10,6 +10,10 @@ Presets (`RewardConfig.from_preset`):
   shaping that tells the learner in the same step whether its torque brought the car closer
   to the human speed (README, learning section: with the cap term alone the agent still
   settles at the cap, holding just the torque that keeps it there).
+- `banded`: `shaped` plus `track_position_in_band` (weight 2.4 per σ of the expert's D),
+  the track-position error in units of the expert's spread at that station. At the settled
+  lanes' σ of 0.12 m it doubles c1; through a lane change (σ ≈ 0.8 m) it adds a sixth
+  (README, learning section: the agents lose most of their D misses on the settled lanes).
 """
 
 from __future__ import annotations
@@ -31,8 +35,11 @@ PAPER_TERMINATION_REWARD = -100.0
 CAP_EXCESS_WEIGHT_PER_TORQUE = 20.0
 # Per km/h by which a step brings the speed closer to the human's: the scale of c1 (per m).
 SPEED_SHAPING_WEIGHT_PER_KMH = 20.0
-PresetName = Literal["paper", "drivelab", "shaped"]
-PRESETS: tuple[str, ...] = ("drivelab", "paper", "shaped")
+# Per σ of the expert's D: c1 (per m) times the settled lanes' σ of 0.12 m, so the band
+# term weighs a settled lane's metre as much as c1 does.
+BAND_POSITION_WEIGHT_PER_SIGMA = PAPER_C1_PER_M * 0.12
+PresetName = Literal["paper", "drivelab", "shaped", "banded"]
+PRESETS: tuple[str, ...] = ("drivelab", "paper", "shaped", "banded")
 DEFAULT_PRESET: PresetName = "drivelab"
 
 
@@ -53,6 +60,10 @@ def _shaped_weights() -> dict[str, float]:
     return {**_drivelab_weights(), "speed_error_decrease": SPEED_SHAPING_WEIGHT_PER_KMH}
 
 
+def _banded_weights() -> dict[str, float]:
+    return {**_shaped_weights(), "track_position_in_band": BAND_POSITION_WEIGHT_PER_SIGMA}
+
+
 def preset_weights(name: str) -> dict[str, float]:
     """The term weights of a preset (see the module doc)."""
     if name == "paper":
@@ -61,6 +72,8 @@ def preset_weights(name: str) -> dict[str, float]:
         return _drivelab_weights()
     if name == "shaped":
         return _shaped_weights()
+    if name == "banded":
+        return _banded_weights()
     raise UserError(f"unknown reward preset {name!r}; choose one of {', '.join(PRESETS)}")
 
 

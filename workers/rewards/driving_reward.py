@@ -94,6 +94,7 @@ class DrivingReward:
             ref_speed_kmh=v_h,
             ref_track_position_m=d_h,
             prev_speed_error_kmh=self._prev_error[:n].copy(),
+            ref_track_position_std_m=self._d_std(batch.station_in_lap_m),
         )
         self._prev_error[:n] = np.abs(v_h - inputs.speed_kmh)
         terminated = np.asarray(batch.terminated, dtype=bool)
@@ -104,6 +105,11 @@ class DrivingReward:
         terms[TERMINATION_TERM] = np.where(terminated, self.config.termination_reward, 0.0)
         total = np.sum(np.stack(list(terms.values())), axis=0)
         return total, terms
+
+    def _d_std(self, station_m: Any) -> np.ndarray | None:
+        if "track_position_in_band" not in self.config.weights:
+            return None  # the only term that reads it; the paths may carry no σ
+        return self.reference.D_std_at(np.asarray(station_m, dtype=np.float64))
 
     def _targets(self, path_ids: np.ndarray, station_m: Any) -> tuple[np.ndarray, np.ndarray]:
         d_h, v_h = self.reference.at(path_ids, station_m)

@@ -44,12 +44,15 @@ class ReferencePaths:
 
     `D` and `V` have shape (K, G); grid point j is at station j * grid_step_m within the lap.
     Deterministic reward: K = 1 (the GP means). Stochastic reward: K = 100 sample paths.
+    `D_std` (G,), optional, is the expert's predictive σ of D on the same grid: the band's
+    half-width over 2.576, which the `track_position_in_band` term measures errors in.
     """
 
     grid_step_m: float
     D: np.ndarray
     V: np.ndarray
     track_length_m: float | None = None
+    D_std: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         self.D = np.atleast_2d(np.asarray(self.D, dtype=np.float64))
@@ -60,6 +63,13 @@ class ReferencePaths:
             raise UserError("grid_step_m must be positive")
         if self.track_length_m is None:
             self.track_length_m = self.D.shape[1] * self.grid_step_m
+        if self.D_std is not None:
+            self.D_std = np.asarray(self.D_std, dtype=np.float64).reshape(-1)
+            if self.D_std.shape != (self.D.shape[1],):
+                raise UserError(
+                    f"D_std {self.D_std.shape} must have one σ per grid point "
+                    f"({self.D.shape[1]},)"
+                )
 
     @property
     def n_paths(self) -> int:
@@ -72,6 +82,17 @@ class ReferencePaths:
         d = _periodic_interp(self.D, rows, station_m, self.grid_step_m, length)
         v = _periodic_interp(self.V, rows, station_m, self.grid_step_m, length)
         return d, v
+
+    def D_std_at(self, station_m: np.ndarray) -> np.ndarray:
+        """The expert's σ of D at station_m[i] (any lap)."""
+        if self.D_std is None:
+            raise UserError(
+                "these reference paths carry no σ of D; build them with "
+                "HumanReference.paths(mode), which passes the GP's D_std"
+            )
+        rows = np.zeros(np.shape(station_m), dtype=np.int64)
+        length = float(self.track_length_m)  # type: ignore[arg-type]
+        return _periodic_interp(self.D_std[None, :], rows, station_m, self.grid_step_m, length)
 
 
 @dataclass
@@ -98,7 +119,7 @@ class HumanReference:
             d, v = self.D_samples, self.V_samples
         else:
             raise UserError(f"unknown mode {mode!r}; use 'deterministic' or 'stochastic'")
-        return ReferencePaths(self.grid_step_m, d, v, self.track_length_m)
+        return ReferencePaths(self.grid_step_m, d, v, self.track_length_m, self.D_std)
 
     def band_at(self, station_m: np.ndarray) -> dict[str, np.ndarray]:
         """Means and σ of D and V at the given stations (interpolated on the periodic grid)."""

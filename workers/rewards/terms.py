@@ -12,11 +12,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from workers.errors import UserError
 from workers.sim.car import ACCEL_MAX_MPS2, DRAG_PER_M, MAX_SPEED_KMH, ROLLING_MPS2
 
 # The car is "at the cap" when the simulator's clamp held it there this step; it clamps to
 # exactly MAX_SPEED_KMH, the margin only absorbs float rounding.
 AT_CAP_MARGIN_KMH = 0.05
+# Below this σ (m) the band term would weigh a centimetre like a lane: no fit so far has
+# gone under it (the expert's settled lanes reach 0.07 m).
+BAND_SIGMA_FLOOR_M = 0.05
 
 
 @dataclass
@@ -33,6 +37,8 @@ class TermInputs:
     ref_track_position_m: np.ndarray  # D_h at the agent's station
     # |V_h - V_a| of the car's previous step in this episode (NaN on an episode's first step)
     prev_speed_error_kmh: np.ndarray | None = None
+    # the expert's σ of D at the agent's station (the band's half-width / 2.576)
+    ref_track_position_std_m: np.ndarray | None = None
 
 
 def speed_match(x: TermInputs) -> np.ndarray:
@@ -43,6 +49,24 @@ def speed_match(x: TermInputs) -> np.ndarray:
 def track_position_match(x: TermInputs) -> np.ndarray:
     """-|D_h - D_a| (m); with c1 = 20 the worst case, two lane widths off, is -240."""
     return -np.abs(x.ref_track_position_m - x.track_position_m)
+
+
+def track_position_in_band(x: TermInputs) -> np.ndarray:
+    """-|D_h - D_a| / σ_D(s): the track-position error in units of the expert's own spread.
+
+    `track_position_match` charges a metre the same everywhere, while the measure it should
+    serve, D in the heteroscedastic band, allows ±0.3 m on a settled lane and ±2 m through a
+    lane change: the agents lose 76-96 % of their D misses on the settled lanes (README,
+    "Where D misses"). This term charges an error by how far out of the expert's band it is,
+    so that grip on a settled lane pays most.
+    """
+    if x.ref_track_position_std_m is None:
+        raise UserError(
+            "track_position_in_band needs the expert's σ of D; build the reward from "
+            "HumanReference.paths(mode), which carries it"
+        )
+    sigma = np.maximum(x.ref_track_position_std_m, BAND_SIGMA_FLOOR_M)
+    return -np.abs(x.ref_track_position_m - x.track_position_m) / sigma
 
 
 def steering_smoothness(x: TermInputs) -> np.ndarray:
@@ -94,6 +118,7 @@ def speed_error_decrease(x: TermInputs) -> np.ndarray:
 TERMS: dict[str, Callable[[TermInputs], np.ndarray]] = {
     "speed_match": speed_match,
     "track_position_match": track_position_match,
+    "track_position_in_band": track_position_in_band,
     "steering_smoothness": steering_smoothness,
     "torque_smoothness": torque_smoothness,
     "cap_excess_torque": cap_excess_torque,

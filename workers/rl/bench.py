@@ -111,8 +111,19 @@ def main(argv: list[str] | None = None) -> int:
         metavar="KEY=VALUE",
         help="override a TrainConfig field (JSON value)",
     )
+    ap.add_argument("--second-reward", default=None, metavar="PRESET",
+                    help="two-stage presets: the second stage's reward preset instead of the "
+                         "bench preset's (workers/rewards/config.py: paper, drivelab, shaped, "
+                         "banded)")  # fmt: skip
     ap.add_argument("--resume", type=Path, default=None)
     args = ap.parse_args(argv)
+    if args.second_reward is not None:
+        from workers.rewards.config import PRESETS as REWARD_PRESET_NAMES
+
+        if args.preset not in SECOND_STAGES:
+            ap.error(f"--second-reward needs a two-stage preset, not {args.preset!r}")
+        if args.second_reward not in REWARD_PRESET_NAMES:
+            ap.error(f"--second-reward: choose one of {', '.join(REWARD_PRESET_NAMES)}")
     if args.seeds < 1:
         ap.error("--seeds must be at least 1")
     if args.preset in DECAY_TO_BUDGET and args.switch_by >= args.minutes:
@@ -199,6 +210,7 @@ def run_seed(args: argparse.Namespace, seed: int, out: Path, command: str) -> di
     switch = None
     if args.preset in SECOND_STAGES:
         reward_preset, changes = SECOND_STAGES[args.preset]
+        reward_preset = args.second_reward or reward_preset
         if args.preset in DECAY_TO_BUDGET:
             changes = {**changes, "lr_decay_end_minutes": args.minutes}
         switch = StageSwitch(Stage(reward_preset, changes), by_minutes=args.switch_by)
