@@ -67,8 +67,7 @@ class ReferencePaths:
             self.D_std = np.asarray(self.D_std, dtype=np.float64).reshape(-1)
             if self.D_std.shape != (self.D.shape[1],):
                 raise UserError(
-                    f"D_std {self.D_std.shape} must have one σ per grid point "
-                    f"({self.D.shape[1]},)"
+                    f"D_std {self.D_std.shape} must have one σ per grid point ({self.D.shape[1]},)"
                 )
 
     @property
