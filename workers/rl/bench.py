@@ -175,6 +175,20 @@ def best_point(points: list[dict[str, Any]]) -> dict[str, Any]:
     return max(points, key=validated)
 
 
+def second_stage(args: argparse.Namespace) -> Any:
+    """The `StageSwitch` of a two-stage preset (its reward preset, or `--second-reward`'s),
+    or None."""
+    from workers.rl.stages import Stage, StageSwitch
+
+    if args.preset not in SECOND_STAGES:
+        return None
+    reward_preset, changes = SECOND_STAGES[args.preset]
+    if args.preset in DECAY_TO_BUDGET:
+        changes = {**changes, "lr_decay_end_minutes": args.minutes}
+    stage = Stage(args.second_reward or reward_preset, changes)
+    return StageSwitch(stage, by_minutes=args.switch_by)
+
+
 def run_seed(args: argparse.Namespace, seed: int, out: Path, command: str) -> dict[str, Any]:
     """Train one seed for args.minutes, evaluate, score; returns its JSON-line object."""
     from workers.pipeline.evaluation import evaluate_policy, policy_env
@@ -186,7 +200,6 @@ def run_seed(args: argparse.Namespace, seed: int, out: Path, command: str) -> di
     from workers.rl.config import TrainConfig, parse_sets
     from workers.rl.metrics import read_metrics
     from workers.rl.plots import learning_curve_png
-    from workers.rl.stages import Stage, StageSwitch
 
     values: dict[str, Any] = {
         **PRESETS[args.preset],
@@ -207,13 +220,7 @@ def run_seed(args: argparse.Namespace, seed: int, out: Path, command: str) -> di
     eval_env = policy_env(config, band, config.track, config.layout, config.layout_seed,
                           args.eval_rounds)  # fmt: skip
     returns: list[float] = []
-    switch = None
-    if args.preset in SECOND_STAGES:
-        reward_preset, changes = SECOND_STAGES[args.preset]
-        reward_preset = args.second_reward or reward_preset
-        if args.preset in DECAY_TO_BUDGET:
-            changes = {**changes, "lr_decay_end_minutes": args.minutes}
-        switch = StageSwitch(Stage(reward_preset, changes), by_minutes=args.switch_by)
+    switch = second_stage(args)
 
     def evaluate_point(trainer: Any) -> dict[str, Any]:
         res = evaluate_policy(trainer.policy, eval_env, band, args.eval_rounds, "deterministic",
