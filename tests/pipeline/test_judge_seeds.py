@@ -1,0 +1,105 @@
+"""The judge over several seeds (`workers.pipeline.judge_seeds`): each seed's references and
+evaluation, the mean and range per driver, and the paired agent − participant gaps."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from workers.pipeline import judge_seeds as cli
+from workers.pipeline.references import DriverRun
+
+# The judge's accuracy per (driver, seed), as a fake judge returns it.
+ACCURACY = {
+    "agent (deterministic)": {0: 0.90, 1: 0.95, 2: 0.85},
+    "agent (stochastic)": {0: 0.99, 1: 0.97, 2: 0.98},
+    "participant-1 (held-out session)": {0: 0.50, 1: 0.48, 2: 0.55},
+    "participant-2": {0: 0.92, 1: 0.93, 2: 0.85},
+    "baseline": {0: 1.0, 1: 1.0, 2: None},
+}
+
+
+def _run(driver: str, kind: str) -> DriverRun:
+    s = np.arange(0.0, 200.0)
+    return DriverRun(driver, kind, s, np.zeros(s.size, int), np.zeros(s.size), np.zeros(s.size))
+
+
+def _fake(monkeypatch: pytest.MonkeyPatch, experts: dict[int, str]) -> dict[str, list]:
+    seen: dict[str, list] = {"evaluations": [], "contexts": []}
+
+    def evaluate_checkpoint(checkpoint, rounds, mode, seed, fit_gp=True):
+        seen["evaluations"].append((mode, seed, rounds))
+        trace = {k: np.zeros(10) for k in ("s", "station_in_lap", "D", "V", "steering",
+                                           "torque")}  # fmt: skip
+        result = SimpleNamespace(trace=trace, attempt=np.zeros(10, int), collisions=0,
+                                 rounds_completed=rounds)  # fmt: skip
+        return SimpleNamespace(result=result, track="paper", layout="paper17", layout_seed=None)
+
+    def reference_context(track, layout, layout_seed, expert_seed, rounds):
+        seen["contexts"].append((track, layout, layout_seed, expert_seed, rounds))
+        refs = [_run("participant-1 (held-out session)", "expert-heldout"),
+                _run("participant-2", "participant"), _run("baseline", "baseline"),
+                _run("constant lane (D = +3 m)", "static")]  # fmt: skip
+        return SimpleNamespace(expert_fit=_run(experts[expert_seed], "expert-heldout"),
+                               reference_runs=refs, seed=expert_seed)  # fmt: skip
+
+    monkeypatch.setattr("workers.pipeline.evaluation.evaluate_checkpoint", evaluate_checkpoint)
+    monkeypatch.setattr("workers.pipeline.references.run_from_trace",
+                        lambda trace, attempt, driver, c, r: _run(driver, "agent"))  # fmt: skip
+    monkeypatch.setattr("workers.pipeline.scorecard.reference_context", reference_context)
+    monkeypatch.setattr(cli, "judge", lambda run, ctx, seed: ACCURACY[run.driver][ctx.seed])
+    return seen
+
+
+def test_each_seed_has_its_references_and_its_evaluations(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    seen = _fake(monkeypatch, dict.fromkeys((0, 1, 2), "participant-1"))
+    result = cli.measure(tmp_path / "agent.pt", 7, [0, 1, 2])
+    assert seen["evaluations"] == [(m, s, 7) for s in (0, 1, 2) for m in cli.MODES]
+    assert seen["contexts"] == [("paper", "paper17", None, s, 7) for s in (0, 1, 2)]
+    rows = {r["driver"]: r for r in result["rows"]}
+    assert list(rows) == list(ACCURACY)  # the agent's modes first; no static row
+    det = rows["agent (deterministic)"]
+    assert det["accuracy"] == [0.90, 0.95, 0.85]
+    assert det["mean"] == pytest.approx(0.90) and (det["min"], det["max"]) == (0.85, 0.95)
+    assert rows["baseline"]["mean"] is None  # a seed without enough windows: no mean
+    pairs = {(p["agent"], p["participant"]): p for p in cli.paired(result)}
+    assert list(pairs) == [("agent (deterministic)", "participant-2"),
+                           ("agent (stochastic)", "participant-2")]  # fmt: skip
+    gap = pairs["agent (deterministic)", "participant-2"]
+    np.testing.assert_allclose(gap["diff"], [-0.02, 0.02, 0.0], atol=1e-12)
+    assert gap["mean"] == pytest.approx(0.0, abs=1e-12)
+    assert gap["seeds_no_better"] == 2  # at seeds 0 and 2 (a tie is no better)
+    assert pairs["agent (stochastic)", "participant-2"]["seeds_no_better"] == 0
+
+
+def test_a_seed_whose_expert_is_another_driver_is_refused(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    _fake(monkeypatch, {0: "participant-1", 1: "participant-2"})
+    with pytest.raises(ValueError, match="expert chosen differs"):
+        cli.measure(tmp_path / "agent.pt", 7, [0, 1])
+
+
+def test_the_cli_prints_both_tables_and_refuses_bad_arguments(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    _fake(monkeypatch, dict.fromkeys((0, 1, 2), "participant-1"))
+    (tmp_path / "agent.pt").write_bytes(b"")
+    assert cli.main([str(tmp_path / "agent.pt")]) == 0
+    out = capsys.readouterr().out
+    assert "| agent (deterministic) | agent | 90.0 % | 95.0 % | 85.0 % | 90.0 % |" in out
+    assert "| agent (deterministic) − participant-2 | -2.0 | +2.0 | +0.0 |" in out
+    assert "| 2 of 3 |" in out
+    for argv, message in ((["--seeds", "1", "1"], "distinct seeds"),
+                          (["--rounds", "0"], "at least 1")):  # fmt: skip
+        with pytest.raises(SystemExit):
+            cli.main([str(tmp_path / "agent.pt"), *argv])
+        assert message in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        cli.main([str(tmp_path / "missing.pt")])
+    assert "no checkpoint at" in capsys.readouterr().err
