@@ -96,7 +96,7 @@ def test_the_cli_prints_both_tables_and_refuses_bad_arguments(
     assert "| agent (deterministic) − participant-2 | -2.0 | +2.0 | +0.0 |" in out
     assert "| 2 of 3 |" in out
     for argv, message in ((["--seeds", "1", "1"], "distinct seeds"),
-                          (["--rounds", "0"], "at least 1")):  # fmt: skip
+                          (["--rounds", "1"], "at least 2")):  # fmt: skip
         with pytest.raises(SystemExit):
             cli.main([str(tmp_path / "agent.pt"), *argv])
         assert message in capsys.readouterr().err

@@ -11,7 +11,6 @@ first time). Every driver is measured against the band of the checkpoint's exper
 
 from __future__ import annotations
 
-import argparse
 import json
 import sys
 from pathlib import Path
@@ -19,6 +18,7 @@ from typing import Any
 
 from workers.errors import UserError
 from workers.gp.band_misses import SECTIONS, band_misses
+from workers.pipeline.checkpoint_cli import checkpoint_parser, parse_checked
 
 
 def measure(checkpoint: Path, rounds: int, seed: int = 0) -> list[dict[str, Any]]:
@@ -72,20 +72,13 @@ def table(rows: list[dict[str, Any]]) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(
-        prog="python -m workers.pipeline.band_misses",
-        description="Where D leaves the expert's band, by road section, for an agent and "
-        "the reference drivers (synthetic data).",
+    p = checkpoint_parser(
+        "workers.pipeline.band_misses",
+        "Where D leaves the expert's band, by road section, for an agent and the reference "
+        "drivers (synthetic data).",
     )
-    p.add_argument("checkpoint", type=Path, help="an agent.pt")
-    p.add_argument("--rounds", type=int, default=7, help="rounds to drive (default 7)")
     p.add_argument("--seed", type=int, default=0, help="the evaluation's seed")
-    p.add_argument("--json", action="store_true", help="one JSON object instead of a table")
-    args = p.parse_args(argv)
-    if args.rounds < 1:
-        p.error("--rounds: at least 1")
-    if not args.checkpoint.is_file():
-        p.error(f"no checkpoint at {args.checkpoint}")
+    args = parse_checked(p, argv)
     try:
         rows = measure(args.checkpoint, args.rounds, args.seed)
     except UserError as exc:

@@ -17,7 +17,6 @@ than the expert's, a steering smoother than the expert's tremor).
 
 from __future__ import annotations
 
-import argparse
 import json
 import sys
 from pathlib import Path
@@ -27,6 +26,7 @@ import numpy as np
 
 from workers.errors import UserError
 from workers.gp.judge import CHANNELS, FEATURES, Trace, c2st
+from workers.pipeline.checkpoint_cli import checkpoint_parser, parse_checked
 
 # (column, channels): each channel alone, then the trajectory (D and V) and the controls
 # (steering and torque), then all four as the scorecard's judge sees them.
@@ -168,25 +168,18 @@ def measure(
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(
-        prog="python -m workers.pipeline.judge_channels",
-        description="The automated judge's accuracy per channel, for an agent and the "
-        "reference drivers (synthetic data).",
+    p = checkpoint_parser(
+        "workers.pipeline.judge_channels",
+        "The automated judge's accuracy per channel, for an agent and the reference drivers "
+        "(synthetic data).",
     )
-    p.add_argument("checkpoint", type=Path, help="an agent.pt")
-    p.add_argument("--rounds", type=int, default=7, help="rounds per mode (default 7)")
     p.add_argument("--seed", type=int, default=0, help="driving and judge seed")
-    p.add_argument("--json", action="store_true", help="one JSON object instead of a table")
     p.add_argument(
         "--by-feature",
         action="store_true",
         help="also the judge from each window feature of each channel alone",
     )
-    args = p.parse_args(argv)
-    if args.rounds < 2:
-        p.error("--rounds: at least 2 (the judge's folds are rounds)")
-    if not args.checkpoint.is_file():
-        p.error(f"no checkpoint at {args.checkpoint}")
+    args = parse_checked(p, argv, min_rounds=2, why="the judge's folds are rounds")
     try:
         rows = measure(args.checkpoint, args.rounds, args.seed, args.by_feature)
     except UserError as exc:

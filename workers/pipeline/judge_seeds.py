@@ -21,7 +21,6 @@ participant is.
 
 from __future__ import annotations
 
-import argparse
 import json
 import sys
 from pathlib import Path
@@ -29,6 +28,7 @@ from typing import Any
 
 from workers.errors import UserError
 from workers.gp.judge import Trace, c2st
+from workers.pipeline.checkpoint_cli import checkpoint_parser, parse_checked
 
 MODES = ("deterministic", "stochastic")
 JUDGED_KINDS = ("expert-heldout", "participant", "baseline")  # static rows have no controls
@@ -138,23 +138,16 @@ def table(result: dict[str, Any]) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(
-        prog="python -m workers.pipeline.judge_seeds",
-        description="The automated Turing judge over several expert sessions and evaluation "
-        "seeds, for an agent and the reference drivers (synthetic data).",
+    p = checkpoint_parser(
+        "workers.pipeline.judge_seeds",
+        "The automated Turing judge over several expert sessions and evaluation seeds, for "
+        "an agent and the reference drivers (synthetic data).",
     )
-    p.add_argument("checkpoint", type=Path, help="an agent.pt")
-    p.add_argument("--rounds", type=int, default=7, help="rounds to drive (default 7)")
     p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2],
                    help="expert and evaluation seeds (default 0 1 2)")  # fmt: skip
-    p.add_argument("--json", action="store_true", help="one JSON object instead of tables")
-    args = p.parse_args(argv)
-    if args.rounds < 1:
-        p.error("--rounds: at least 1")
+    args = parse_checked(p, argv, min_rounds=2, why="the judge's folds are rounds")
     if len(set(args.seeds)) != len(args.seeds) or min(args.seeds) < 0:
         p.error("--seeds: distinct seeds of 0 or more, e.g. --seeds 0 1 2")
-    if not args.checkpoint.is_file():
-        p.error(f"no checkpoint at {args.checkpoint}")
     try:
         result = measure(args.checkpoint, args.rounds, args.seeds)
     except UserError as exc:
