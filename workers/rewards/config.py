@@ -12,7 +12,7 @@ Presets (`RewardConfig.from_preset`):
   settles at the cap, holding just the torque that keeps it there).
 - `banded`: `shaped` plus `track_position_in_band` (weight 2.4 per σ of the expert's D),
   the track-position error in units of the expert's spread at that station. At the settled
-  lanes' σ of 0.12 m it doubles c1; through a lane change (σ ≈ 0.8 m) it adds a sixth
+  lanes' σ of 0.12 m it doubles c1; through a lane change (σ ≈ 0.8 m) it adds 3 per m
   (README, learning section: the agents lose most of their D misses on the settled lanes).
 """
 
