@@ -3,6 +3,7 @@ evaluation, the mean and range per driver, and the paired agent − participant 
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 from types import SimpleNamespace
 
@@ -103,3 +104,44 @@ def test_the_cli_prints_both_tables_and_refuses_bad_arguments(
     with pytest.raises(SystemExit):
         cli.main([str(tmp_path / "missing.pt")])
     assert "no checkpoint at" in capsys.readouterr().err
+
+
+REPO = Path(__file__).resolve().parents[2]
+JUDGED = REPO / "workers" / "rl" / "pretrained" / "bench_band_3seeds_2026-12-25" / "judge_seeds"
+# (label in the README, committed judge_seeds JSON)
+README_ROWS = (
+    ("shipped `agent.pt`", "shipped_agent"),
+    ("intent fine-tune of `agent.pt`", "intent_finetune"),
+    ("lag seed 1, best validated", "lag-seed-1-best"),
+    ("curriculum seed 2", "curriculum-seed-2"),
+    ("curriculum seed 3", "curriculum-seed-3"),
+    ("curriculum control seed 1", "curriculum-control-seed-1"),
+    ("band seed 1", "band-seed-1"),
+)
+
+
+def _readme_row(label: str, result: dict, mode: str) -> str:
+    """The README's row of one agent mode: its judge per seed and mean, then its paired gap
+    to participant-2 (mean and range, points) and the seeds where it is no better."""
+    row = next(r for r in result["rows"] if r["driver"] == f"agent ({mode})")
+    gap = next(p for p in cli.paired(result)
+               if p["agent"] == row["driver"] and p["participant"] == "participant-2")  # fmt: skip
+    cells = [label, mode, *(f"{100 * a:.1f} %" for a in row["accuracy"]),
+             f"{100 * row['mean']:.1f} %",
+             f"{100 * gap['mean']:+.1f} ({100 * gap['min']:+.1f} to {100 * gap['max']:+.1f})",
+             f"{gap['seeds_no_better']} of {len(result['seeds'])}"]  # fmt: skip
+    return "| " + " | ".join(cells) + " |"
+
+
+@pytest.mark.parametrize(("label", "file"), README_ROWS)
+def test_the_readme_judge_table_is_the_committed_runs(label: str, file: str) -> None:
+    readme = (REPO / "README.md").read_text()
+    result = json.loads((JUDGED / f"{file}.json").read_text())
+    assert result["seeds"] == [0, 1, 2] and result["synthetic"]
+    for mode in cli.MODES:
+        row = _readme_row(label, result, mode)
+        assert row in readme, row
+    p2 = next(r for r in result["rows"] if r["driver"] == "participant-2")
+    line = ("| participant-2 | — | " + " | ".join(f"{100 * a:.1f} %" for a in p2["accuracy"])
+            + f" | {100 * p2['mean']:.1f} % |")  # fmt: skip
+    assert line in readme, line

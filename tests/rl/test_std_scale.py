@@ -21,6 +21,10 @@ def test_a_scaled_sample_is_the_same_draw_farther_from_the_mean() -> None:
     one = mixture.sample(p, torch.Generator().manual_seed(3))
     three = mixture.sample(p, torch.Generator().manual_seed(3), std_scale=3.0)
     assert torch.allclose(three - mean[:, 0], 3.0 * (one - mean[:, 0]))
+    # One factor per action: steering's spread kept, torque's halved, the same draw.
+    pair = mixture.sample(p, torch.Generator().manual_seed(3), std_scale=(1.0, 0.5))
+    assert torch.allclose(pair[:, 0], one[:, 0])
+    assert torch.allclose(pair[:, 1] - mean[:, 0, 1], 0.5 * (one[:, 1] - mean[:, 0, 1]))
 
 
 def test_the_cli_drives_with_the_scale_and_reports_it(

@@ -317,7 +317,7 @@ def evaluate_policy(
     seed: int = 0,
     fit_gp: bool = True,
     random_starts: bool = False,
-    std_scale: float = 1.0,
+    std_scale: float | tuple[float, ...] = 1.0,
 ) -> EvalResult:
     """Drive `rounds` rounds with the policy (`workers.rl.evaluate.drive`) and measure.
 
@@ -408,7 +408,7 @@ def evaluate_checkpoint(
     progress: Any = None,
     random_starts: bool = False,
     human_band: bool = True,
-    std_scale: float = 1.0,
+    std_scale: float | tuple[float, ...] = 1.0,
 ) -> CheckpointEvaluation:
     """Load a checkpoint and drive it `rounds` rounds on any road (default: the road its
     expert drove, `expert_road`).
@@ -420,7 +420,7 @@ def evaluate_checkpoint(
     `human_band=False`: no band on another road (no expert driven; the band measures are
     NaN, collisions and barricades are counted as always).
     `std_scale`: stochastic driving (either mode's, with the scorecard) samples with the
-    policy's standard deviations times it (1: as learned).
+    policy's standard deviations times it (1: as learned; a pair: steering's, torque's).
     `scorecard`: also drive the other mode and rank both among the reference drivers
     (`workers.pipeline.scorecard`; the references are driven once per track, layout and
     expert seed and cached under `cache_dir`, minutes the first time)."""
@@ -431,8 +431,12 @@ def evaluate_checkpoint(
         raise UserError("rounds must be at least 1, e.g. --rounds 7")
     if mode not in MODES:
         raise UserError("mode must be 'deterministic' or 'stochastic'")
-    if not (std_scale > 0 and math.isfinite(std_scale)):
-        raise UserError(f"std_scale must be a positive number (1: as learned), not {std_scale}")
+    factors = std_scale if isinstance(std_scale, tuple) else (std_scale,)
+    if not all(f > 0 and math.isfinite(f) for f in factors) or len(factors) not in (1, 2):
+        raise UserError(
+            f"std_scale must be a positive number, or one per action (steering, torque); "
+            f"1: as learned; not {std_scale}"
+        )
     if track is not None:
         sim.get_track(track)  # an unknown name: one line naming the tracks
     if layout is not None and layout not in sim.LAYOUTS:

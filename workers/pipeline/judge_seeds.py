@@ -48,15 +48,21 @@ def judge(run: Any, ctx: Any, seed: int) -> float | None:
     return res.accuracy
 
 
-def measure(checkpoint: Path, rounds: int, seeds: list[int]) -> dict[str, Any]:
-    """{"seeds", "experts" (the expert chosen at each seed), "rows"}: one row per driver
-    (the agent's modes first) with `accuracy` (one per seed), `mean`, `min`, `max`."""
+def measure(
+    checkpoint: Path, rounds: int, seeds: list[int], calibrated: bool = False
+) -> dict[str, Any]:
+    """{"seeds", "experts" (the expert chosen at each seed), "rows", "calibration"}: one row
+    per driver (the agent's modes first) with `accuracy` (one per seed), `mean`, `min`,
+    `max`. `calibrated`: a third agent row, "agent (calibrated)", samples with the spread
+    of each control scaled to the expert's texture (`workers.pipeline.texture`, calibrated
+    once on the fit session of the checkpoint's own expert)."""
     from workers.pipeline.evaluation import EVAL_ROUNDS, evaluate_checkpoint
     from workers.pipeline.references import run_from_trace
     from workers.pipeline.scorecard import reference_context
 
     rows: dict[str, dict[str, Any]] = {}
     experts = []
+    calibration: dict[str, Any] | None = None
     for seed in seeds:
         runs = []
         ev = None
@@ -66,8 +72,20 @@ def measure(checkpoint: Path, rounds: int, seeds: list[int]) -> dict[str, Any]:
             runs.append(run_from_trace(r.trace, r.attempt, f"agent ({mode})", r.collisions,
                                        r.rounds_completed))  # fmt: skip
         assert ev is not None
+        place = (ev.track, ev.layout, ev.layout_seed)
+        if calibrated:
+            if calibration is None:
+                from workers.pipeline.texture import calibrate
+
+                own = int(getattr(getattr(ev, "config", None), "expert_seed", 0))
+                fit = reference_context(*place, own, EVAL_ROUNDS).expert_fit
+                calibration = calibrate(checkpoint, fit, rounds)
+            r = evaluate_checkpoint(checkpoint, rounds, "stochastic", seed, fit_gp=False,
+                                    std_scale=calibration["std_scale"]).result  # fmt: skip
+            runs.append(run_from_trace(r.trace, r.attempt, "agent (calibrated)", r.collisions,
+                                       r.rounds_completed))  # fmt: skip
         # The scorecard's references: always EVAL_ROUNDS rounds (its cache key).
-        ctx = reference_context(ev.track, ev.layout, ev.layout_seed, seed, EVAL_ROUNDS)
+        ctx = reference_context(*place, seed, EVAL_ROUNDS)
         experts.append(ctx.expert_fit.driver)
         runs += [r for r in ctx.reference_runs or [] if r.kind in JUDGED_KINDS]
         for run in runs:
@@ -86,7 +104,7 @@ def measure(checkpoint: Path, rounds: int, seeds: list[int]) -> dict[str, Any]:
         row.update(mean=sum(acc) / len(acc) if full else None, min=min(acc) if full else None,
                    max=max(acc) if full else None)  # fmt: skip
         out.append(row)
-    return {"seeds": seeds, "experts": experts, "rows": out}
+    return {"seeds": seeds, "experts": experts, "rows": out, "calibration": calibration}
 
 
 def paired(result: dict[str, Any]) -> list[dict[str, Any]]:
@@ -145,11 +163,14 @@ def main(argv: list[str] | None = None) -> int:
     )
     p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2],
                    help="expert and evaluation seeds (default 0 1 2)")  # fmt: skip
+    p.add_argument("--calibrated", action="store_true",
+                   help="also the agent sampled with each control's spread scaled to the "
+                        "expert's texture (workers/pipeline/texture.py)")  # fmt: skip
     args = parse_checked(p, argv, min_rounds=2, why="the judge's folds are rounds")
     if len(set(args.seeds)) != len(args.seeds) or min(args.seeds) < 0:
         p.error("--seeds: distinct seeds of 0 or more, e.g. --seeds 0 1 2")
     try:
-        result = measure(args.checkpoint, args.rounds, args.seeds)
+        result = measure(args.checkpoint, args.rounds, args.seeds, args.calibrated)
     except UserError as exc:
         print(f"judge_seeds: {exc}", file=sys.stderr)
         return 2
@@ -158,6 +179,9 @@ def main(argv: list[str] | None = None) -> int:
                           "synthetic": True, **result, "paired": paired(result)}))  # fmt: skip
     else:
         print(table(result))
+        if result["calibration"] is not None:
+            steer, torque = result["calibration"]["std_scale"]
+            print(f"calibrated: steering's spread x {steer:.2f}, torque's x {torque:.2f}")
         print("(synthetic reference drivers; judge: 50 % = indistinguishable from the expert)")
     return 0
 

@@ -23,7 +23,7 @@ def policy_action(
     obs: np.ndarray,
     mode: Mode,
     generator: torch.Generator,
-    std_scale: float = 1.0,
+    std_scale: mixture.StdScale = 1.0,
 ) -> np.ndarray:
     """Clipped env actions (n, 2). Deterministic: the mean of the most probable component;
     stochastic: a sample, with every component's standard deviation times `std_scale`."""
@@ -45,7 +45,7 @@ def drive(
     max_attempts: int | None = None,
     start: dict[str, float] | None = None,
     *,
-    std_scale: float = 1.0,
+    std_scale: mixture.StdScale = 1.0,
 ) -> tuple[dict[str, np.ndarray], np.ndarray, dict[str, int], int]:
     """Drive one car until `rounds` rounds are done; a crash ends that attempt and the next
     one starts again from the start (at most `max_attempts`, default `rounds`).
@@ -72,7 +72,7 @@ def _drive(
     seed: int,
     max_attempts: int | None,
     start: dict[str, float] | None,
-    std_scale: float,
+    std_scale: mixture.StdScale,
 ) -> tuple[dict[str, np.ndarray], np.ndarray, dict[str, int], int]:
     gen = torch.Generator().manual_seed(seed)
     attempts = max_attempts or rounds

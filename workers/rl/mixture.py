@@ -88,14 +88,20 @@ def entropy_upper_bound(p: MixtureParams) -> torch.Tensor:
     return _pairwise_estimate(p, _pairwise_kl(p))
 
 
+# One factor for every action dimension, or one per dimension (steering, torque).
+StdScale = float | tuple[float, ...]
+
+
 def sample(
-    p: MixtureParams, generator: torch.Generator | None = None, std_scale: float = 1.0
+    p: MixtureParams, generator: torch.Generator | None = None, std_scale: StdScale = 1.0
 ) -> torch.Tensor:
-    """Unclipped samples (B, A): a component k ~ α, then a ~ N(μ_k, (std_scale σ_k)²)."""
+    """Unclipped samples (B, A): a component k ~ α, then a ~ N(μ_k, (std_scale σ_k)²);
+    `std_scale` is one factor or one per action dimension."""
     k = torch.multinomial(p.weights, 1, generator=generator).squeeze(-1)
     idx = k.view(-1, 1, 1).expand(-1, 1, p.mean.shape[-1])
     mu = p.mean.gather(1, idx).squeeze(1)
-    std = p.var.gather(1, idx).squeeze(1).sqrt() * std_scale
+    scale = torch.as_tensor(std_scale, dtype=mu.dtype, device=mu.device)
+    std = p.var.gather(1, idx).squeeze(1).sqrt() * scale
     eps = torch.randn(mu.shape, generator=generator, dtype=mu.dtype, device=mu.device)
     return mu + std * eps
 
