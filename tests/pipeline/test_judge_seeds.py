@@ -17,6 +17,7 @@ from workers.pipeline.references import DriverRun
 ACCURACY = {
     "agent (deterministic)": {0: 0.90, 1: 0.95, 2: 0.85},
     "agent (stochastic)": {0: 0.99, 1: 0.97, 2: 0.98},
+    "agent (calibrated)": {0: 0.91, 1: 0.88, 2: 0.86},
     "participant-1 (held-out session)": {0: 0.50, 1: 0.48, 2: 0.55},
     "participant-2": {0: 0.92, 1: 0.93, 2: 0.85},
     "baseline": {0: 1.0, 1: 1.0, 2: None},
@@ -31,8 +32,8 @@ def _run(driver: str, kind: str) -> DriverRun:
 def _fake(monkeypatch: pytest.MonkeyPatch, experts: dict[int, str]) -> dict[str, list]:
     seen: dict[str, list] = {"evaluations": [], "contexts": []}
 
-    def evaluate_checkpoint(checkpoint, rounds, mode, seed, fit_gp=True):
-        seen["evaluations"].append((mode, seed, rounds))
+    def evaluate_checkpoint(checkpoint, rounds, mode, seed, fit_gp=True, std_scale=1.0):
+        seen["evaluations"].append((mode, seed, rounds, std_scale))
         trace = {k: np.zeros(10) for k in ("s", "station_in_lap", "D", "V", "steering",
                                            "torque")}  # fmt: skip
         result = SimpleNamespace(trace=trace, attempt=np.zeros(10, int), collisions=0,
@@ -60,10 +61,11 @@ def test_each_seed_has_its_references_and_its_evaluations(
 ) -> None:
     seen = _fake(monkeypatch, dict.fromkeys((0, 1, 2), "participant-1"))
     result = cli.measure(tmp_path / "agent.pt", 7, [0, 1, 2])
-    assert seen["evaluations"] == [(m, s, 7) for s in (0, 1, 2) for m in cli.MODES]
+    assert seen["evaluations"] == [(m, s, 7, 1.0) for s in (0, 1, 2) for m in cli.MODES]
     assert seen["contexts"] == [("paper", "paper17", None, s, 7) for s in (0, 1, 2)]
     rows = {r["driver"]: r for r in result["rows"]}
-    assert list(rows) == list(ACCURACY)  # the agent's modes first; no static row
+    assert list(rows) == [d for d in ACCURACY if d != "agent (calibrated)"]  # no static row
+    assert result["calibration"] is None
     det = rows["agent (deterministic)"]
     assert det["accuracy"] == [0.90, 0.95, 0.85]
     assert det["mean"] == pytest.approx(0.90) and (det["min"], det["max"]) == (0.85, 0.95)
@@ -76,6 +78,29 @@ def test_each_seed_has_its_references_and_its_evaluations(
     assert gap["mean"] == pytest.approx(0.0, abs=1e-12)
     assert gap["seeds_no_better"] == 2  # at seeds 0 and 2 (a tie is no better)
     assert pairs["agent (stochastic)", "participant-2"]["seeds_no_better"] == 0
+
+
+def test_the_calibrated_row_samples_with_the_scales_found_once_on_the_own_fit_session(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    seen = _fake(monkeypatch, dict.fromkeys((0, 1, 2), "participant-1"))
+    fits = []
+
+    def calibrate(checkpoint, expert_fit, rounds):
+        fits.append(expert_fit.driver)
+        return {"std_scale": (1.2, 0.5)}
+
+    monkeypatch.setattr("workers.pipeline.texture.calibrate", calibrate)
+    result = cli.measure(tmp_path / "agent.pt", 7, [1, 2], calibrated=True)
+    assert fits == ["participant-1"] and result["calibration"] == {"std_scale": (1.2, 0.5)}
+    # calibrated on the checkpoint's own expert (seed 0), then judged at seeds 1 and 2
+    assert [c[3] for c in seen["contexts"]] == [0, 1, 2]
+    assert [e for e in seen["evaluations"] if e[3] != 1.0] == [
+        ("stochastic", 1, 7, (1.2, 0.5)), ("stochastic", 2, 7, (1.2, 0.5))]  # fmt: skip
+    calibrated = next(r for r in result["rows"] if r["driver"] == "agent (calibrated)")
+    assert calibrated["accuracy"] == [0.88, 0.86] and calibrated["kind"] == "agent"
+    gaps = {(p["agent"], p["participant"]): p for p in cli.paired(result)}
+    assert gaps["agent (calibrated)", "participant-2"]["seeds_no_better"] == 1
 
 
 def test_a_seed_whose_expert_is_another_driver_is_refused(
