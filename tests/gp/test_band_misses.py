@@ -116,23 +116,33 @@ def test_the_cli_measures_the_agent_and_the_references_against_one_band(
 AGENT = "agent (deterministic)"
 
 
+CURRICULUM = "bench_curriculum_3seeds_2026-12-25"
+BAND = "bench_band_3seeds_2026-12-25"
+
+
 @pytest.mark.parametrize(
-    ("label", "file", "driver"),
+    ("label", "bench", "file", "driver"),
     [
-        ("participant-1 (held-out session)", "shipped_agent", "participant-1 (held-out session)"),
-        ("shipped `agent.pt` (deterministic reward)", "shipped_agent", "agent (deterministic)"),
-        ("intent fine-tune of `agent.pt` (60 + 28 min)", "intent_finetune", AGENT),
-        ("curriculum seed 3", "seed-3", "agent (deterministic)"),
-        ("control seed 1 (no ramp)", "control-seed-1", "agent (deterministic)"),
-        ("participant-2", "shipped_agent", "participant-2"),
-        ("baseline", "shipped_agent", "baseline"),
+        ("participant-1 (held-out session)", CURRICULUM, "shipped_agent",
+         "participant-1 (held-out session)"),
+        ("shipped `agent.pt` (deterministic reward)", CURRICULUM, "shipped_agent", AGENT),
+        ("intent fine-tune of `agent.pt` (60 + 28 min)", CURRICULUM, "intent_finetune", AGENT),
+        ("curriculum seed 3", CURRICULUM, "seed-3", AGENT),
+        ("control seed 1 (no ramp)", CURRICULUM, "control-seed-1", AGENT),
+        ("participant-2", CURRICULUM, "shipped_agent", "participant-2"),
+        ("baseline", CURRICULUM, "shipped_agent", "baseline"),
+        ("band seed 1", BAND, "seed-1", AGENT),
+        ("band seed 2", BAND, "seed-2", AGENT),
+        ("band seed 3", BAND, "seed-3", AGENT),
     ],
-)
-def test_the_readme_table_is_the_committed_runs(label: str, file: str, driver: str) -> None:
+)  # fmt: skip
+def test_the_readme_table_is_the_committed_runs(
+    label: str, bench: str, file: str, driver: str
+) -> None:
     import json
 
     repo = Path(__file__).resolve().parents[2]
-    folder = repo / "workers/rl/pretrained/bench_curriculum_3seeds_2026-12-25/band_misses"
+    folder = repo / "workers/rl/pretrained" / bench / "band_misses"
     rows = json.loads((folder / f"{file}.json").read_text())["rows"]
     parts = {p["section"]: p for p in next(r for r in rows if r["driver"] == driver)["sections"]}
 

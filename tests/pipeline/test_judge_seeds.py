@@ -142,6 +142,8 @@ README_ROWS = (
     ("curriculum seed 3", "curriculum-seed-3"),
     ("curriculum control seed 1", "curriculum-control-seed-1"),
     ("band seed 1", "band-seed-1"),
+    ("band seed 2", "band-seed-2"),
+    ("band seed 3", "band-seed-3"),
 )
 
 
@@ -163,10 +165,30 @@ def test_the_readme_judge_table_is_the_committed_runs(label: str, file: str) -> 
     readme = (REPO / "README.md").read_text()
     result = json.loads((JUDGED / f"{file}.json").read_text())
     assert result["seeds"] == [0, 1, 2] and result["synthetic"]
-    for mode in cli.MODES:
+    modes = [*cli.MODES, "calibrated"] if result.get("calibration") else list(cli.MODES)
+    for mode in modes:
         row = _readme_row(label, result, mode)
         assert row in readme, row
     p2 = next(r for r in result["rows"] if r["driver"] == "participant-2")
     line = ("| participant-2 | — | " + " | ".join(f"{100 * a:.1f} %" for a in p2["accuracy"])
             + f" | {100 * p2['mean']:.1f} % |")  # fmt: skip
     assert line in readme, line
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_the_readme_calibrated_rows_are_the_committed_evaluations(seed: int) -> None:
+    """`drivelab evaluate ... --mode stochastic --std-scale S,T --json` of each band seed:
+    the scales are judge_seeds' (rounded), the row is the scorecard's stochastic one."""
+    folder = JUDGED.parent
+    ev = json.loads((folder / "calibrated" / f"seed-{seed}.json").read_text())
+    found = json.loads((JUDGED / f"band-seed-{seed}.json").read_text())["calibration"]
+    assert ev["std_scale"] == pytest.approx(found["std_scale"], abs=5e-5)
+    r = next(x for x in ev["scorecard"] if x["driver"] == "agent (stochastic)")
+    scales = ", ".join(f"{f:.4f}" for f in ev["std_scale"])
+    cells = [f"band seed {seed}, calibrated ({scales})", str(r["rounds_completed"]),
+             str(r["collisions"]), f"{100 * r['D_in_band_hetero']:.1f} %",
+             f"{100 * r['V_in_band_hetero']:.1f} %", f"{r['speed_bias_kmh']:+.1f}",
+             f"{r['D_var_ratio_median']:.2f}", f"{r['V_var_ratio_median']:.2f}",
+             f"{100 * r['c2st_accuracy']:.1f} %", f"{r['score']:.3f}", str(r["rank"])]  # fmt: skip
+    line = "| " + " | ".join(cells) + " |"
+    assert line in (REPO / "README.md").read_text(), line

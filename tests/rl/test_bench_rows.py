@@ -28,6 +28,8 @@ COMMITTED = (
     ("lag, end of the run", "bench_lag_3seeds_2026-12-23", False),
     ("lag, best validated", "bench_lag_3seeds_2026-12-23", True),
     ("curriculum, end of the run", "bench_curriculum_3seeds_2026-12-25", False),
+    ("band, end of the run", "bench_band_3seeds_2026-12-25", False),
+    ("band, best validated", "bench_band_3seeds_2026-12-25", True),
 )
 
 

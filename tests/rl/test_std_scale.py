@@ -65,3 +65,27 @@ def test_the_evaluation_job_takes_the_scale() -> None:
     assert EvaluateParams(run_id=1, std_scale=2.0).std_scale == 2.0
     with pytest.raises(ValidationError, match="std_scale"):
         EvaluateParams(run_id=1, std_scale=0)
+
+
+def test_the_cli_takes_one_factor_per_control(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    scales: list[Any] = []
+    real = mixture.sample
+
+    def recording(p: MixtureParams, generator: Any = None, std_scale: Any = 1.0) -> Any:
+        scales.append(std_scale)
+        return real(p, generator, std_scale)
+
+    monkeypatch.setattr(mixture, "sample", recording)
+    rc = main(["evaluate", "--pretrained", "--rounds", "1", "--mode", "stochastic",
+               "--std-scale", "1.0,0.5", "--no-scorecard", "--json"])  # fmt: skip
+    assert rc == 0
+    assert json.loads(capsys.readouterr().out)["std_scale"] == [1.0, 0.5]
+    assert set(scales) == {(1.0, 0.5)}
+    with pytest.raises(SystemExit) as exit_info:
+        main(["evaluate", "--pretrained", "--std-scale", "1,2,3"])
+    assert exit_info.value.code == 2
+    assert "steering's and torque's" in capsys.readouterr().err
+    assert main(["evaluate", "--pretrained", "--rounds", "1", "--std-scale", "1,0"]) == 2
+    assert "one per action" in capsys.readouterr().err

@@ -16,6 +16,20 @@ from workers.pipeline.evaluation import EVAL_ROUNDS
 PRETRAINED = Path(__file__).resolve().parents[1] / "rl" / "pretrained" / "agent.pt"
 
 
+def _std_scale(text: str) -> float | tuple[float, float]:
+    """`--std-scale`: one factor (`0.5`) or one per control (`1.0,0.5`: steering, torque)."""
+    parts = text.split(",")
+    try:
+        values = [float(x) for x in parts]
+    except ValueError:
+        values = []
+    if len(values) not in (1, 2):
+        raise argparse.ArgumentTypeError(
+            f"{text!r}: one factor (e.g. 0.5) or two, steering's and torque's (e.g. 1.0,0.5)"
+        )
+    return values[0] if len(values) == 1 else (values[0], values[1])
+
+
 def register(subparsers: Any) -> None:
     p = subparsers.add_parser(
         "evaluate",
@@ -56,10 +70,11 @@ def register(subparsers: Any) -> None:
     p.add_argument("--seed", type=int, default=0, help="seed of the starts and the sampling")
     p.add_argument(
         "--std-scale",
-        type=float,
+        type=_std_scale,
         default=1.0,
+        metavar="S or STEERING,TORQUE",
         help="stochastic driving (and the scorecard's): sample with the policy's standard "
-        "deviations times this (default 1: as learned)",
+        "deviations times this, one factor or one per control (default 1: as learned)",
     )
     add_place_flags(p, default="the checkpoint's, the checkpoint's")
     p.add_argument("--json", action="store_true", help="print one JSON object (the result)")
@@ -145,7 +160,8 @@ def handle(args: argparse.Namespace) -> int:
                                     "band_source": result.band.get("source"), **s})))  # fmt: skip
         return 0
     starts = "random starts" if args.random_starts else "from the start line"
-    noise = f" (std x {args.std_scale:g})" if args.std_scale != 1.0 else ""
+    factors = args.std_scale if isinstance(args.std_scale, tuple) else (args.std_scale,)
+    noise = f" (std x {', '.join(f'{f:g}' for f in factors)})" if set(factors) != {1.0} else ""
     print(f"{ckpt}: {args.rounds} rounds, {args.mode}{noise}, {starts}, on {ev.track}/"
           f"{ev.layout} (layout seed {ev.layout_seed})")  # fmt: skip
     print(f"  human band        {result.band.get('source')}")
