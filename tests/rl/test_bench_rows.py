@@ -30,6 +30,7 @@ COMMITTED = (
     ("curriculum, end of the run", "bench_curriculum_3seeds_2026-12-25", False),
     ("band, end of the run", "bench_band_3seeds_2026-12-25", False),
     ("band, best validated", "bench_band_3seeds_2026-12-25", True),
+    ("band without the ramp", "bench_band_3seeds_2026-12-25/no-ramp-seed-1", False),
 )
 
 
@@ -37,7 +38,7 @@ COMMITTED = (
 def test_the_readme_rows_are_the_committed_runs(label: str, folder: str, validated: bool) -> None:
     readme = (REPO / "README.md").read_text()
     rows = bench_rows.rows(label, PRETRAINED / folder, validated)
-    assert len(rows) in (4, 6)  # 2 or 3 seeds x 2 modes
+    assert len(rows) in (2, 4, 6)  # 1, 2 or 3 seeds x 2 modes
     for row in rows:
         assert row in readme, row
 
