@@ -35,9 +35,10 @@ PAPER_TERMINATION_REWARD = -100.0
 CAP_EXCESS_WEIGHT_PER_TORQUE = 20.0
 # Per km/h by which a step brings the speed closer to the human's: the scale of c1 (per m).
 SPEED_SHAPING_WEIGHT_PER_KMH = 20.0
-# Per σ of the expert's D: c1 (per m) times the settled lanes' σ of 0.12 m, so the band
-# term weighs a settled lane's metre as much as c1 does.
-BAND_POSITION_WEIGHT_PER_SIGMA = PAPER_C1_PER_M * 0.12
+# The expert's σ of D on a settled lane (the synthetic expert's heteroscedastic fit, m).
+SETTLED_LANE_SIGMA_M = 0.12
+# Per σ of the expert's D: the band term weighs a settled lane's metre as much as c1 does.
+BAND_POSITION_WEIGHT_PER_SIGMA = PAPER_C1_PER_M * SETTLED_LANE_SIGMA_M
 PresetName = Literal["paper", "drivelab", "shaped", "banded"]
 PRESETS: tuple[str, ...] = ("drivelab", "paper", "shaped", "banded")
 DEFAULT_PRESET: PresetName = "drivelab"
