@@ -27,19 +27,26 @@ def test_a_scaled_sample_is_the_same_draw_farther_from_the_mean() -> None:
     assert torch.allclose(pair[:, 1] - mean[:, 0, 1], 0.5 * (one[:, 1] - mean[:, 0, 1]))
 
 
-def test_the_cli_drives_with_the_scale_and_reports_it(
-    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
-) -> None:
-    scales: list[float] = []
+def _drive_recording(monkeypatch: pytest.MonkeyPatch, scale: str) -> tuple[int, list[Any]]:
+    """`drivelab evaluate --pretrained` for one stochastic round at `--std-scale scale`, and
+    the factors every sample was drawn with."""
+    scales: list[Any] = []
     real = mixture.sample
 
-    def recording(p: MixtureParams, generator: Any = None, std_scale: float = 1.0) -> Any:
+    def recording(p: MixtureParams, generator: Any = None, std_scale: Any = 1.0) -> Any:
         scales.append(std_scale)
         return real(p, generator, std_scale)
 
     monkeypatch.setattr(mixture, "sample", recording)
     rc = main(["evaluate", "--pretrained", "--rounds", "1", "--mode", "stochastic",
-               "--std-scale", "2.5", "--no-scorecard", "--json"])  # fmt: skip
+               "--std-scale", scale, "--no-scorecard", "--json"])  # fmt: skip
+    return rc, scales
+
+
+def test_the_cli_drives_with_the_scale_and_reports_it(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    rc, scales = _drive_recording(monkeypatch, "2.5")
     assert rc == 0
     out = json.loads(capsys.readouterr().out)
     assert out["std_scale"] == 2.5 and out["steps"] > 0
@@ -70,16 +77,7 @@ def test_the_evaluation_job_takes_the_scale() -> None:
 def test_the_cli_takes_one_factor_per_control(
     monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    scales: list[Any] = []
-    real = mixture.sample
-
-    def recording(p: MixtureParams, generator: Any = None, std_scale: Any = 1.0) -> Any:
-        scales.append(std_scale)
-        return real(p, generator, std_scale)
-
-    monkeypatch.setattr(mixture, "sample", recording)
-    rc = main(["evaluate", "--pretrained", "--rounds", "1", "--mode", "stochastic",
-               "--std-scale", "1.0,0.5", "--no-scorecard", "--json"])  # fmt: skip
+    rc, scales = _drive_recording(monkeypatch, "1.0,0.5")
     assert rc == 0
     assert json.loads(capsys.readouterr().out)["std_scale"] == [1.0, 0.5]
     assert set(scales) == {(1.0, 0.5)}
