@@ -41,7 +41,7 @@ SUBSETS: tuple[tuple[str, tuple[str, ...]], ...] = (
 )
 
 
-def _traces(run: Any, ctx: Any) -> tuple[Any, Any, Any]:
+def judge_traces(run: Any, ctx: Any) -> tuple[Any, Any, Any]:
     """The judge's three traces: the driver, the held-out expert, the expert's fit session."""
     ref, base = ctx.judge_reference, ctx.expert_fit
     return (Trace(run.station_in_lap, run.round_ids, run.channels()),
@@ -52,7 +52,7 @@ def _traces(run: Any, ctx: Any) -> tuple[Any, Any, Any]:
 def judge_by_channel(run: Any, ctx: Any, seed: int = 0) -> dict[str, float | None]:
     """The judge's accuracy on `run` (a DriverRun) per SUBSETS column; None where the run
     lacks a channel (a static reference has no controls) or has too few windows."""
-    driver, reference, baseline = _traces(run, ctx)
+    driver, reference, baseline = judge_traces(run, ctx)
     out: dict[str, float | None] = {}
     for name, channels in SUBSETS:
         if not all(c in driver.channels for c in channels) or len(run.station_in_lap) == 0:
@@ -70,7 +70,7 @@ def judge_by_channel(run: Any, ctx: Any, seed: int = 0) -> dict[str, float | Non
 def judge_by_feature(run: Any, ctx: Any, seed: int = 0) -> dict[str, dict[str, float | None]]:
     """The judge's accuracy from one feature of one channel (`workers.gp.judge.FEATURES`),
     for every channel of `run`: which statistic of a 10 s window tells the driver."""
-    driver, reference, baseline = _traces(run, ctx)
+    driver, reference, baseline = judge_traces(run, ctx)
     out: dict[str, dict[str, float | None]] = {}
     for name in CHANNELS:
         if name not in driver.channels:

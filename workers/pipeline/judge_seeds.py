@@ -27,8 +27,9 @@ from pathlib import Path
 from typing import Any
 
 from workers.errors import UserError
-from workers.gp.judge import Trace, c2st
+from workers.gp.judge import c2st
 from workers.pipeline.checkpoint_cli import checkpoint_parser, parse_checked
+from workers.pipeline.judge_channels import judge_traces
 
 MODES = ("deterministic", "stochastic")
 JUDGED_KINDS = ("expert-heldout", "participant", "baseline")  # static rows have no controls
@@ -37,12 +38,8 @@ JUDGED_KINDS = ("expert-heldout", "participant", "baseline")  # static rows have
 def judge(run: Any, ctx: Any, seed: int) -> float | None:
     """The judge's accuracy on `run` against `ctx`'s held-out session (None: too few
     windows)."""
-    ref, base = ctx.judge_reference, ctx.expert_fit
     try:
-        res = c2st(Trace(run.station_in_lap, run.round_ids, run.channels()),
-                   Trace(ref.station_in_lap, ref.round_ids, ref.channels()),
-                   Trace(base.station_in_lap, base.round_ids, base.channels()),
-                   ctx.track_length_m, seed=seed)  # fmt: skip
+        res = c2st(*judge_traces(run, ctx), ctx.track_length_m, seed=seed)
     except ValueError:  # too few windows (UserError is one)
         return None
     return res.accuracy
